@@ -3,7 +3,9 @@
 The modules follow the data flow of one decision: :mod:`~jaxnav.scenarios` (the world) ->
 :mod:`~jaxnav.reeds_shepp` (time-optimal paths) -> :mod:`~jaxnav.candidates` (first-arc
 variants) -> :mod:`~jaxnav.belief` (EKF prediction, over :mod:`~jaxnav.dynamics`) ->
-:mod:`~jaxnav.reward` (paper eq. 13) -> :mod:`~jaxnav.planner` (selection).
+:mod:`~jaxnav.reward` (paper eq. 13) -> :mod:`~jaxnav.planner` (selection); then the loop,
+:mod:`~jaxnav.closed_loop`, and experiments over it, :mod:`~jaxnav.sweep`. Figures live in
+:mod:`jaxnav.plotting` and the command line in :mod:`jaxnav.cli` (neither imported here).
 """
 
 from jaxnav import (
@@ -17,6 +19,7 @@ from jaxnav import (
     refine,
     reward,
     scenarios,
+    sweep,
 )
 from jaxnav.belief import Belief
 from jaxnav.closed_loop import Episode, Metrics, simulate, simulate_many
@@ -43,4 +46,5 @@ __all__ = [
     "scenarios",
     "simulate",
     "simulate_many",
+    "sweep",
 ]

@@ -11,11 +11,12 @@ covariance ``P`` (3, 3) in the matching units. Batched beliefs just have leading
 
 These three are written for ONE belief (batch with ``jax.vmap``), are jit-safe, and run in
 the belief's dtype (``mean.dtype``): controls, ``dt``, ``Q``, ``z``, ``R``, ``H`` are cast to
-it, so float32 stays float32 and float64 stays float64. They do not validate values (they
-run under ``jit``); validate user input at the boundary with ``make_belief``,
-``check_covariance``, ``check_dt`` and ``check_controls``: plain NumPy checks on concrete
-values that raise ``ValueError`` naming the field, and that must not be called on tracers
-(they raise ``TypeError`` there).
+it, so float32 stays float32 and float64 stays float64. They check what is known while
+tracing (that ``b`` is a ``Belief``, every shape, the model, and ``dt`` when it is a concrete
+number) but not the values of arrays (they run under ``jit``); validate user input at the
+boundary with ``make_belief``, ``check_covariance``, ``check_dt`` and ``check_controls``:
+plain NumPy checks on concrete values that raise ``ValueError`` naming the field, and that
+must not be called on tracers (they raise ``TypeError`` there).
 
 The covariance prediction is written out entry by entry: ``F = [[1, 0, a], [0, 1, b],
 [0, 0, 1]]`` for both models and their piecewise compositions, and ``G``'s last row is
@@ -33,6 +34,7 @@ from jax.scipy.linalg import cho_factor, cho_solve
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxnav import dynamics
+from jaxnav.dynamics import check_dt
 
 __all__ = [
     "Belief",
@@ -156,29 +158,6 @@ def check_covariance(
     return arr
 
 
-def check_dt(dt, name: str = "dt") -> float:
-    """Validate a time step [s]: a finite real scalar > 0; return it as a Python float.
-
-    Plain Python/NumPy on concrete values: never call it on tracers.
-
-    >>> check_dt(0.5)
-    0.5
-    >>> check_dt(0.0)
-    Traceback (most recent call last):
-    ...
-    ValueError: dt: must be > 0 s, got 0.0
-    """
-    arr = _concrete(name, dt)
-    if arr.shape != ():
-        raise ValueError(f"{name}: expected a scalar time step, got shape {arr.shape}")
-    value = float(arr)
-    if not np.isfinite(value):
-        raise ValueError(f"{name}: must be finite, got {value}")
-    if value <= 0:
-        raise ValueError(f"{name}: must be > 0 s, got {value}")
-    return value
-
-
 def check_controls(
     us: ArrayLike, name: str = "us", *, steps: bool = True, frac_atol: float = 1e-6
 ) -> np.ndarray:
@@ -265,6 +244,8 @@ def make_belief(mean: ArrayLike, cov: ArrayLike, dtype=None) -> Belief:
 
 
 def _dtype(b: Belief):
+    if not isinstance(b, Belief):
+        raise ValueError(f"b: expected a Belief(mean, cov), got {type(b).__name__}")
     mean = jnp.asarray(b.mean)
     return mean.dtype if jnp.issubdtype(mean.dtype, jnp.floating) else jnp.result_type(float)
 
@@ -447,6 +428,8 @@ def rollout(
     """
     dtype = _dtype(b)
     dynamics.check_model(model)
+    if not isinstance(dt, jax.core.Tracer):
+        check_dt(dt)
     us = jnp.asarray(us, dtype)
     plain = us.ndim == 2 and us.shape[1] == 2
     if plain:

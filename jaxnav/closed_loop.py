@@ -12,10 +12,11 @@ One episode: sample the true start pose from the start belief; then, until it en
 4. update the belief: ``update(predict(belief, d.controls[0], dt, Q), z, R)``.
 
 It ends when the planner reports ``AT_GOAL`` (the estimate is in the goal area: success),
-when the true vehicle disk touches an obstacle disk (collision, checked at
-:data:`COLLISION_SAMPLES` instants inside every step), when nothing is feasible (with
-``stop_on_infeasible``; otherwise the fallback is executed and the episode goes on), or at
-``max_steps``. The whole episode is one ``lax.while_loop`` with fixed-size histories, so
+when the true vehicle disk touches an obstacle disk (collision: checked at the sampled true
+start, before any decision, and at :data:`COLLISION_SAMPLES` instants inside every step), when
+nothing is feasible (with ``stop_on_infeasible``; otherwise the fallback is executed and the
+episode goes on), or at ``max_steps``. So ``collision`` holds exactly when ``min_clearance <
+0``. The whole episode is one ``lax.while_loop`` with fixed-size histories, so
 :func:`simulate_many` vmaps it over PRNG keys (the batch runs until its last episode ends).
 """
 
@@ -34,7 +35,7 @@ from jaxnav import planner as planner_lib
 from jaxnav import reward as reward_lib
 from jaxnav.belief import Belief
 from jaxnav.planner import PlannerConfig
-from jaxnav.scenarios import Scenario
+from jaxnav.scenarios import Scenario, check_scenario
 
 COLLISION_SAMPLES = 8
 """Instants per step (evenly spaced, the step's end included) at which collision is checked."""
@@ -165,16 +166,18 @@ def simulate_core(
         jnp.zeros((max_steps,), dtype),
     )
     margin0 = reward_lib.obstacle_margin(b0.mean[None], b0.cov[None], params, config.ellipse)
+    clearance0 = _clearance(x0[None], scenario)
     init = _State(
         t=jnp.zeros((), jnp.int32),
-        outcome=jnp.asarray(RUNNING, jnp.int32),
+        # a true start that already touches an obstacle is a collision before any decision
+        outcome=jnp.where(clearance0 < 0, COLLISION, RUNNING).astype(jnp.int32),
         key=key,
         x=x0,
         b=b0,
         gear=jnp.zeros((), dtype),
         cusps=jnp.zeros((), jnp.int32),
         length=jnp.zeros((), dtype),
-        clearance=_clearance(x0[None], scenario),
+        clearance=clearance0,
         margin=margin0,
         history=history,
     )
@@ -288,9 +291,24 @@ def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible):
     return jax.vmap(run, in_axes=(0, None))(keys, scenario)
 
 
+def _check_keys(key, batched: bool) -> None:
+    """One PRNG key (shape ()), or a batch (K,) if ``batched``; raw uint32 keys add an axis."""
+    dtype, shape = getattr(key, "dtype", None), getattr(key, "shape", None)
+    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
+        ok = len(shape) == int(batched)
+    else:  # raw keys (jax.random.PRNGKey): uint32 key data on a trailing axis
+        ok = dtype == jnp.uint32 and len(shape) == 1 + int(batched)
+    if not ok:
+        what = f"dtype {dtype}, shape {shape}" if dtype is not None else repr(key)
+        if batched:
+            raise ValueError(
+                f"keys must be a batch of PRNG keys (jax.random.split(key, n)), got {what}"
+            )
+        raise ValueError(f"key must be one PRNG key (jax.random.key(seed)), got {what}")
+
+
 def _check(scenario, config, max_steps, stop_on_infeasible):
-    if not isinstance(scenario, Scenario):
-        raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    check_scenario(scenario)
     if not isinstance(config, PlannerConfig):
         raise ValueError(f"config must be a PlannerConfig, got {type(config).__name__}")
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
@@ -327,6 +345,7 @@ def simulate(
     True
     """
     config = PlannerConfig() if config is None else config
+    _check_keys(key, batched=False)
     _check(scenario, config, max_steps, stop_on_infeasible)
     return _simulate_jit(key, scenario.traced(), config, max_steps, stop_on_infeasible)
 
@@ -349,5 +368,6 @@ def simulate_many(
     (2,)
     """
     config = PlannerConfig() if config is None else config
+    _check_keys(keys, batched=True)
     _check(scenario, config, max_steps, stop_on_infeasible)
     return _simulate_many_jit(keys, scenario.traced(), config, max_steps, stop_on_infeasible)

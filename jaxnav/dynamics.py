@@ -38,13 +38,16 @@ the state's dtype: ``u`` and ``dt`` are cast to ``x``'s dtype.
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 __all__ = [
     "MODELS",
     "arc_jacobians",
     "arc_step",
+    "check_dt",
     "check_model",
     "euler_jacobians",
     "euler_step",
@@ -69,6 +72,37 @@ def check_model(model: str) -> str:
     if not isinstance(model, str) or model not in MODELS:
         raise ValueError(f"model: unknown step model {model!r}; choose one of {MODELS}")
     return model
+
+
+def check_dt(dt, name: str = "dt") -> float:
+    """Validate a time step [s]: a finite real scalar > 0; return it as a Python float.
+
+    Plain Python/NumPy on concrete values: never call it on tracers (``step``,
+    ``jacobians`` and the belief functions call it only on concrete ``dt``).
+
+    >>> check_dt(0.5)
+    0.5
+    >>> check_dt(0.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: dt: must be > 0 s, got 0.0
+    """
+    if isinstance(dt, jax.core.Tracer):
+        raise TypeError(f"{name}: validation needs a concrete value and got a JAX tracer")
+    try:
+        arr = np.asarray(dt)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: cannot be read as an array ({exc})") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: expected real numbers, got dtype {arr.dtype}")
+    if arr.shape != ():
+        raise ValueError(f"{name}: expected a scalar time step, got shape {arr.shape}")
+    value = float(arr)
+    if not np.isfinite(value):
+        raise ValueError(f"{name}: must be finite, got {value}")
+    if value <= 0:
+        raise ValueError(f"{name}: must be > 0 s, got {value}")
+    return value
 
 
 def _sinc_parts(t: Array, sin_t: Array, cos_t: Array) -> tuple[Array, Array]:
@@ -222,6 +256,8 @@ def _terms(x: ArrayLike, u: ArrayLike, dt: ArrayLike, model: str) -> tuple[Array
     if x.shape != (3,):
         raise ValueError(f"x: expected a state of shape (3,) = (x, y, θ), got {x.shape}")
     pieces = _as_pieces(u, dtype)
+    if not isinstance(dt, jax.core.Tracer):
+        check_dt(dt)
     dt = jnp.asarray(dt, dtype=dtype)
     if dt.shape != ():
         raise ValueError(f"dt: expected a scalar time step, got shape {dt.shape}")
@@ -259,7 +295,8 @@ def step(
         The next state (3,), in ``x``'s dtype. Headings are not wrapped.
 
     Raises:
-        ValueError: unknown ``model`` or wrong shapes.
+        ValueError: unknown ``model``, wrong shapes, or a concrete ``dt`` that is not a
+            finite scalar > 0.
 
     >>> import jax.numpy as jnp, numpy as np
     >>> x = jnp.array([0.0, 0.0, 0.0])

@@ -30,10 +30,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxnav import belief as belief_lib
@@ -42,7 +44,7 @@ from jaxnav import dynamics
 from jaxnav import reeds_shepp as rs
 from jaxnav import reward as reward_lib
 from jaxnav.belief import Belief
-from jaxnav.scenarios import Scenario
+from jaxnav.scenarios import Scenario, check_scenario
 
 RULES = ("paper", "sequential", "risk")
 FALLBACKS = ("stop", "best")
@@ -57,6 +59,10 @@ NO_FEASIBLE = 2
 AT_GOAL = 3
 """The belief mean is already inside the goal area: the decision is to stand still."""
 STATUS_NAMES = ("reference", "modified", "no_feasible", "at_goal")
+
+# PlannerConfig's real-valued fields, by the bound they must respect.
+_POSITIVE = ("dt", "first_arc_span", "k_sigma", "refine_learning_rate")
+_NONNEGATIVE = ("risk_weight", "refine_temperature", "refine_time_weight", "refine_goal_weight")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,24 +114,17 @@ class PlannerConfig:
     def __post_init__(self):
         for name in ("horizon", "num_durations", "refine_steps"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            if not _is_int(value) or value < 1:
                 raise ValueError(f"PlannerConfig.{name} must be an int >= 1, got {value!r}")
+            object.__setattr__(self, name, int(value))
         if self.num_durations % 2:
             raise ValueError(
                 f"PlannerConfig.num_durations must be even (a grid centred on each word's "
                 f"own duration), got {self.num_durations}"
             )
-        for name in ("dt", "first_arc_span", "k_sigma", "refine_learning_rate"):
-            _check_positive(name, getattr(self, name))
-        for name in (
-            "risk_weight",
-            "refine_temperature",
-            "refine_time_weight",
-            "refine_goal_weight",
-        ):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise ValueError(f"PlannerConfig.{name} must be finite and >= 0, got {value!r}")
+        for name in _POSITIVE + _NONNEGATIVE:
+            _check_number(name, getattr(self, name), positive=name in _POSITIVE)
+            object.__setattr__(self, name, float(getattr(self, name)))
         choices = {
             "rule": RULES,
             "fallback": FALLBACKS,
@@ -138,7 +137,12 @@ class PlannerConfig:
                     f"PlannerConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
                 )
         families = self.families
-        if isinstance(families, str) or not set(families) <= set(cand.FAMILIES) or not families:
+        if (
+            isinstance(families, str)
+            or not isinstance(families, tuple | list)
+            or not families
+            or not all(isinstance(f, str) and f in cand.FAMILIES for f in families)
+        ):
             raise ValueError(
                 f"PlannerConfig.families must be a non-empty tuple from {cand.FAMILIES}, "
                 f"got {families!r}"
@@ -164,11 +168,18 @@ def num_candidates(config: PlannerConfig) -> int:
     return config.num_durations * sum(per_family[f] for f in config.families)
 
 
-def _check_positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+def _is_int(value) -> bool:
+    """A Python or NumPy integer, not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+
+
+def _check_number(name: str, value, positive: bool) -> None:
+    """A finite real number (not a bool), ``> 0`` or ``>= 0``, else ValueError."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
         raise ValueError(f"PlannerConfig.{name} must be a number, got {value!r}")
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"PlannerConfig.{name} must be finite and > 0, got {value!r}")
+    bound = "> 0" if positive else ">= 0"
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        raise ValueError(f"PlannerConfig.{name} must be finite and {bound}, got {value!r}")
 
 
 def _optax_names() -> tuple[str, ...]:
@@ -281,9 +292,8 @@ def _stop_controls(horizon: int, dtype) -> Float[Array, "N P 3"]:
     return us.at[:, -1, 2].set(1)
 
 
-def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
-    """:func:`plan` without input validation or jit (for use inside other traced code)."""
-    dtype = b.mean.dtype
+def evaluate_core(b: Belief, scenario: Scenario, config: PlannerConfig):
+    """Candidates of ``config`` from ``b``, their :class:`Scores`, and the reference path."""
     r = scenario.turning_radius
     step = cand.grid_step(scenario.omega_max, config.num_durations, config.first_arc_span)
     if config.rule == "sequential":
@@ -296,7 +306,13 @@ def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
         cs, reference = cand.generate(
             b.mean, scenario.goal, r, scenario.v_max, config.num_durations, step, config.families
         )
-    s = score(b, cs.path, scenario, config)
+    return cs, score(b, cs.path, scenario, config), reference
+
+
+def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
+    """:func:`plan` without input validation or jit (for use inside other traced code)."""
+    dtype = b.mean.dtype
+    cs, s, reference = evaluate_core(b, scenario, config)
     feasible = cs.valid & (s.reward >= 0)
     if config.rule == "sequential":
         index = _select_sequential(feasible, s, cs.offset)
@@ -355,6 +371,49 @@ def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
 
 
 _plan_jit = jax.jit(plan_core, static_argnames="config")
+_evaluate_jit = jax.jit(evaluate_core, static_argnames="config")
+
+
+def _boundary(b: Belief, scenario: Scenario, config: PlannerConfig | None):
+    """Validate the public arguments; the belief in its own dtype, the scenario traced."""
+    config = PlannerConfig() if config is None else config
+    if not isinstance(config, PlannerConfig):
+        raise ValueError(f"config must be a PlannerConfig, got {type(config).__name__}")
+    check_scenario(scenario)
+    if not isinstance(b, Belief):
+        raise ValueError(f"b must be a Belief(mean, cov), got {type(b).__name__}")
+    if isinstance(b.mean, jax.core.Tracer) or isinstance(b.cov, jax.core.Tracer):
+        if jnp.shape(b.mean) != (3,) or jnp.shape(b.cov) != (3, 3):
+            raise ValueError(
+                f"b: expected mean (3,) and cov (3, 3) (vmap for batches), got "
+                f"{jnp.shape(b.mean)} and {jnp.shape(b.cov)}"
+            )
+    else:
+        belief_lib.make_belief(b.mean, b.cov)
+    dtype = jnp.asarray(b.mean).dtype
+    if not jnp.issubdtype(dtype, jnp.floating):  # an integer mean: JAX's default float
+        dtype = jnp.result_type(float)
+    b = Belief(jnp.asarray(b.mean, dtype), jnp.asarray(b.cov, dtype))
+    return b, scenario.astype(dtype).traced(), config
+
+
+def evaluate(
+    b: Belief, scenario: Scenario, config: PlannerConfig | None = None
+) -> tuple[cand.Candidates, Scores]:
+    """Every candidate :func:`plan` considers from ``b``, and its :class:`Scores`.
+
+    For looking inside a decision (plots of the candidates coloured by reward, analyses);
+    only ``candidates.valid`` entries are real paths. Jit-compiled once per config.
+
+    >>> import jaxnav
+    >>> s = jaxnav.scenarios.load("paper-fig4a")
+    >>> cs, scores = evaluate(s.belief, s, PlannerConfig(num_durations=8))
+    >>> cs.valid.shape == scores.reward.shape == (num_candidates(PlannerConfig(num_durations=8)),)
+    True
+    """
+    b, scenario, config = _boundary(b, scenario, config)
+    cs, scores, _ = _evaluate_jit(b, scenario, config)
+    return cs, scores
 
 
 def plan(b: Belief, scenario: Scenario, config: PlannerConfig | None = None) -> Decision:
@@ -362,11 +421,15 @@ def plan(b: Belief, scenario: Scenario, config: PlannerConfig | None = None) -> 
 
     Args:
         b: current belief (mean (3,), cov (3, 3)); validated when concrete.
-        scenario: the world (goal, obstacles, vehicle, noise).
+        scenario: the world (goal, obstacles, vehicle, noise); checked again by
+            :func:`jaxnav.scenarios.check_scenario`.
         config: planner settings; default ``PlannerConfig()``.
 
     Returns:
         A :class:`Decision`; ``decision.controls[0]`` is the control to execute now.
+
+    Raises:
+        ValueError: a bad belief, scenario or config (naming the field), before tracing.
 
     >>> import jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig4a")
@@ -374,13 +437,4 @@ def plan(b: Belief, scenario: Scenario, config: PlannerConfig | None = None) -> 
     >>> STATUS_NAMES[int(d.status)] in STATUS_NAMES, d.controls.shape
     (True, (3, 7, 3))
     """
-    config = PlannerConfig() if config is None else config
-    if not isinstance(config, PlannerConfig):
-        raise ValueError(f"config must be a PlannerConfig, got {type(config).__name__}")
-    if not isinstance(scenario, Scenario):
-        raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-    if not isinstance(b.mean, jax.core.Tracer):
-        belief_lib.make_belief(b.mean, b.cov)
-    dtype = jnp.asarray(b.mean).dtype
-    b = Belief(jnp.asarray(b.mean, dtype), jnp.asarray(b.cov, dtype))
-    return _plan_jit(b, scenario.astype(dtype).traced(), config)
+    return _plan_jit(*_boundary(b, scenario, config))

@@ -1,19 +1,47 @@
-"""Matplotlib figures of scenarios, decisions and episodes (not imported by ``jaxnav``).
+"""Matplotlib figures of scenarios, decisions, episodes and sweeps (not imported by ``jaxnav``).
 
-Every function draws on a given ``Axes`` and returns the artists it added, so figures
-compose: a map, then a decision's paths and ellipses, then an episode on top.
+Every drawing function takes the ``Axes`` to draw on and returns its figure, so figures
+compose: a map, then a decision's paths and ellipses, then an episode on top. Inputs are
+checked first (a batch of episodes where one is expected, wrong shapes) with a
+``ValueError`` that says what was given.
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import matplotlib
 import numpy as np
+from matplotlib import animation, colors
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Ellipse
 
 from jaxnav import reeds_shepp as rs
+from jaxnav.candidates import Candidates
 from jaxnav.closed_loop import Episode
-from jaxnav.planner import Decision
+from jaxnav.planner import Decision, PlannerConfig, Scores
 from jaxnav.scenarios import Scenario
+
+
+def _shape_error(name: str, want: str, got) -> ValueError:
+    return ValueError(f"{name} must have shape {want}, got {np.shape(got)}")
+
+
+def _check_episode(episode: Episode) -> None:
+    if not isinstance(episode, Episode):
+        raise ValueError(f"episode must be an Episode, got {type(episode).__name__}")
+    if np.ndim(episode.true_poses) != 2:
+        raise ValueError(
+            f"episode is a batch of {np.shape(episode.true_poses)[0]} episodes; pick one "
+            f"first: jax.tree.map(lambda a: a[i], episodes)"
+        )
 
 
 def ellipse_axes(cov2, k_sigma: float = 1.0, diagonal: bool = True):
@@ -38,35 +66,39 @@ def ellipse_axes(cov2, k_sigma: float = 1.0, diagonal: bool = True):
 
 def plot_ellipses(ax: Axes, means, covs, k_sigma: float = 1.0, diagonal: bool = True, **style):
     """Draw the uncertainty ellipse of every belief ``(means (K, 3), covs (K, 3, 3))``."""
+    means, covs = np.asarray(means), np.asarray(covs)
+    if means.ndim != 2 or means.shape[1] != 3:
+        raise _shape_error("means", "(K, 3)", means)
+    if covs.shape != (means.shape[0], 3, 3):
+        raise _shape_error("covs", f"({means.shape[0]}, 3, 3)", covs)
     style = {"fill": False, "color": "tab:blue", "lw": 0.8, **style}
-    patches = []
-    for m, c in zip(np.asarray(means), np.asarray(covs), strict=True):
+    for m, c in zip(means, covs, strict=True):
         w, h, angle = ellipse_axes(c[:2, :2], k_sigma, diagonal)
-        patches.append(ax.add_patch(Ellipse((m[0], m[1]), w, h, angle=angle, **style)))
-    return patches
+        ax.add_patch(Ellipse((m[0], m[1]), w, h, angle=angle, **style))
+    return ax.figure
 
 
 def plot_map(ax: Axes, scenario: Scenario):
     """Obstacles (points, with their radii), the goal area and pose, and the start pose."""
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     obstacles = np.asarray(scenario.obstacles)
-    artists = [ax.plot(obstacles[:, 0], obstacles[:, 1], "k.", ms=6, label="obstacles")[0]]
+    ax.plot(obstacles[:, 0], obstacles[:, 1], "k.", ms=6, label="obstacles")
     for (x, y), r in zip(obstacles, np.asarray(scenario.obstacle_radii), strict=True):
         if r > 0:
-            artists.append(ax.add_patch(Circle((x, y), r, color="0.4", alpha=0.5)))
+            ax.add_patch(Circle((x, y), r, color="0.4", alpha=0.5))
     goal, start = np.asarray(scenario.goal), np.asarray(scenario.start)
     eps_radius = float(np.sqrt(scenario.goal_eps))
-    artists.append(ax.add_patch(Circle(goal[:2], eps_radius, color="tab:green", alpha=0.3)))
+    ax.add_patch(Circle(goal[:2], eps_radius, color="tab:green", alpha=0.3))
     for pose, color, label in ((start, "tab:blue", "start"), (goal, "tab:green", "goal")):
-        artists.append(
-            ax.quiver(
-                *pose[:2],
-                np.cos(pose[2]),
-                np.sin(pose[2]),
-                color=color,
-                scale=12,
-                width=0.006,
-                label=label,
-            )
+        ax.quiver(
+            *pose[:2],
+            np.cos(pose[2]),
+            np.sin(pose[2]),
+            color=color,
+            scale=12,
+            width=0.006,
+            label=label,
         )
     if scenario.bounds is not None:
         ax.set_xlim(*scenario.bounds[:2])
@@ -74,35 +106,32 @@ def plot_map(ax: Axes, scenario: Scenario):
     ax.set_aspect("equal")
     ax.set_xlabel("x")
     ax.set_ylabel("y")
-    return artists
+    return ax.figure
 
 
 def plot_decision(ax: Axes, scenario: Scenario, start, decision: Decision, k_sigma=1.0):
     """The planner's Reeds-Shepp path, the decision's path, and its predicted ellipses."""
+    if not isinstance(decision, Decision):
+        raise ValueError(f"decision must be a Decision, got {type(decision).__name__}")
+    if np.ndim(decision.status) != 0:
+        raise ValueError("decision is a batch; pick one first: jax.tree.map(lambda a: a[i], d)")
     r = float(scenario.turning_radius)
     ref = rs.sample(start, (decision.reference.steer, decision.reference.lengths), r, 200)
     path = rs.sample(start, (decision.path.steer, decision.path.lengths), r, 200)
     ref, path = np.asarray(ref), np.asarray(path)
-    artists = [
-        ax.plot(ref[:, 0], ref[:, 1], "--", color="0.5", label="planner path")[0],
-        ax.plot(path[:, 0], path[:, 1], "-", color="tab:red", label="decision path")[0],
-    ]
-    artists += plot_ellipses(
-        ax, decision.beliefs.mean, decision.beliefs.cov, k_sigma, color="tab:red"
-    )
-    return artists
+    ax.plot(ref[:, 0], ref[:, 1], "--", color="0.5", label="planner path")
+    ax.plot(path[:, 0], path[:, 1], "-", color="tab:red", label="decision path")
+    return plot_ellipses(ax, decision.beliefs.mean, decision.beliefs.cov, k_sigma, color="tab:red")
 
 
 def plot_episode(ax: Axes, episode: Episode, k_sigma=1.0, label="episode", color="tab:blue"):
     """True path, estimated path and the belief ellipses of one episode."""
+    _check_episode(episode)
     n = int(episode.metrics.steps) + 1
     true, means = np.asarray(episode.true_poses[:n]), np.asarray(episode.means[:n])
-    artists = [
-        ax.plot(true[:, 0], true[:, 1], "-", color=color, label=f"{label}: true")[0],
-        ax.plot(means[:, 0], means[:, 1], "o", ms=3, color=color, label=f"{label}: estimate")[0],
-    ]
-    artists += plot_ellipses(ax, means, np.asarray(episode.covs[:n]), k_sigma, color=color)
-    return artists
+    ax.plot(true[:, 0], true[:, 1], "-", color=color, label=f"{label}: true")
+    ax.plot(means[:, 0], means[:, 1], "o", ms=3, color=color, label=f"{label}: estimate")
+    return plot_ellipses(ax, means, np.asarray(episode.covs[:n]), k_sigma, color=color)
 
 
 def control_signal(controls, dt: float):
@@ -116,6 +145,8 @@ def control_signal(controls, dt: float):
     ([0.0, 0.25, 1.0], [1.0, 1.0, 1.0], [1.0, 0.0, 0.0])
     """
     controls = np.asarray(controls, float)
+    if controls.ndim != 3 or controls.shape[2] != 3:
+        raise _shape_error("controls", "(N, P, 3)", controls)
     ts, vs, ws, t = [], [], [], 0.0
     for step in controls:
         for v, w, frac in step:
@@ -133,11 +164,189 @@ def control_signal(controls, dt: float):
 def plot_controls(ax_v: Axes, ax_w: Axes, controls, dt: float, **style):
     """v(t) on ``ax_v`` and ω(t) on ``ax_w`` of piecewise controls ``(N, P, 3)`` (Fig. 3)."""
     t, v, w = control_signal(controls, dt)
-    lines = [
-        ax_v.plot(t, v, drawstyle="steps-post", **style)[0],
-        ax_w.plot(t, w, drawstyle="steps-post", **style)[0],
-    ]
+    ax_v.plot(t, v, drawstyle="steps-post", **style)
+    ax_w.plot(t, w, drawstyle="steps-post", **style)
     ax_v.set_ylabel("v")
     ax_w.set_ylabel("ω")
     ax_w.set_xlabel("t [s]")
-    return lines
+    return ax_v.figure
+
+
+def candidate_tracks(
+    start, candidates: Candidates, scenario: Scenario, config: PlannerConfig, num: int = 24
+):
+    """Positions ``(C, num, 2)`` along each candidate over the predicted horizon.
+
+    Each path is sampled at ``num`` equal arc lengths up to what the horizon drives,
+    ``min(length, v_max · N · dt)``: the part of the path that the reward scores.
+    """
+    r = scenario.turning_radius
+    reach = jnp.asarray(scenario.v_max * config.horizon * config.dt)
+    fractions = jnp.linspace(0.0, 1.0, num)
+
+    def track(steer, lengths):
+        stop = jnp.minimum(jnp.sum(jnp.abs(lengths)), reach)
+        return jax.vmap(lambda s: rs.pose_at(start, (steer, lengths), r, s))(fractions * stop)
+
+    tracks = jax.jit(jax.vmap(track))(candidates.path.steer, candidates.path.lengths)
+    return np.asarray(tracks)[:, :, :2]
+
+
+def plot_candidates(
+    ax: Axes,
+    scenario: Scenario,
+    start,
+    candidates: Candidates,
+    scores: Scores,
+    config: PlannerConfig,
+    max_paths: int = 400,
+    cmap: str = "RdYlGn",
+):
+    """The candidates of one decision (:func:`jaxnav.planner.evaluate`) coloured by reward.
+
+    Draws at most ``max_paths`` valid candidates (evenly spread over the candidate list,
+    so every family and word keeps its share) over the predicted horizon, as one line
+    collection coloured by the reward (13), and a colour bar.
+    """
+    reward, valid = np.asarray(scores.reward), np.asarray(candidates.valid)
+    if reward.ndim != 1 or valid.shape != reward.shape:
+        raise ValueError(
+            f"candidates and scores must be one decision's (C,) batches, got valid "
+            f"{valid.shape} and reward {reward.shape}"
+        )
+    if max_paths < 1:
+        raise ValueError(f"max_paths must be >= 1, got {max_paths}")
+    index = np.flatnonzero(valid)
+    if index.size > max_paths:
+        index = index[np.linspace(0, index.size - 1, max_paths).round().astype(int)]
+    picked = jax.tree.map(lambda a: a[index], candidates)
+    tracks = candidate_tracks(start, picked, scenario, config)
+    low, high = float(reward[index].min(initial=0)), float(reward[index].max(initial=0))
+    norm = colors.Normalize(min(low, -1.0), max(high, 1.0))
+    lines = LineCollection(tracks, array=reward[index], cmap=cmap, norm=norm, lw=0.6, alpha=0.7)
+    lines.set_label(f"candidates ({index.size} of {valid.sum()} valid)")
+    ax.add_collection(lines)
+    ax.figure.colorbar(lines, ax=ax, label="reward (13)")
+    return ax.figure
+
+
+_RATES = ("success", "collision")
+_MEANS = ("time", "path_length", "cusps")
+_LABELS = {
+    "success": "success rate",
+    "collision": "collision rate",
+    "time": "time to goal [s]",
+    "path_length": "path length",
+    "cusps": "cusps",
+}
+
+
+def plot_sweep(ax: Axes, summary: Sequence[Mapping], metric: str, scenario: str | None = None):
+    """``metric`` against σ, one line per (scenario, variant), with its 95 % interval band.
+
+    Args:
+        ax: axes to draw on.
+        summary: rows of :func:`jaxnav.sweep.summarize`.
+        metric: a rate (``"success"``, ``"collision"``: Wilson band) or a mean over the
+            successful episodes (``"time"``, ``"path_length"``, ``"cusps"``: ± band).
+        scenario: draw only this scenario's rows (default: all; lines are labelled
+            "scenario / variant" when there are several).
+    """
+    if metric not in _RATES + _MEANS:
+        raise ValueError(f"metric must be one of {_RATES + _MEANS}, got {metric!r}")
+    rows = [r for r in summary if scenario is None or r["scenario"] == scenario]
+    if not rows:
+        raise ValueError(f"summary has no rows for scenario {scenario!r}")
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["variant"]), []).append(r)
+    several = len({s for s, _ in groups}) > 1
+    for (s, v), group in groups.items():
+        group = sorted((r for r in group if r[metric] is not None), key=lambda r: r["sigma"])
+        if not group:
+            continue
+        sigma = np.array([r["sigma"] for r in group])
+        value = np.array([r[metric] for r in group])
+        if metric in _RATES:
+            low = np.array([r[f"{metric}_lo"] for r in group])
+            high = np.array([r[f"{metric}_hi"] for r in group])
+        else:
+            half = np.array([r[f"{metric}_ci"] or 0.0 for r in group])
+            low, high = value - half, value + half
+        (line,) = ax.plot(sigma, value, "o-", ms=3, label=f"{s} / {v}" if several else v)
+        ax.fill_between(sigma, low, high, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("σ (all standard deviations)")
+    ax.set_ylabel(_LABELS[metric])
+    if metric in _RATES:
+        ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize=7)
+    return ax.figure
+
+
+def plot_sweep_paths(ax: Axes, episodes_by_sigma: Mapping[float, Episode], cmap="viridis"):
+    """True paths of a batch of episodes per σ (leading axis = seeds), coloured by σ."""
+    if not episodes_by_sigma:
+        raise ValueError("episodes_by_sigma is empty")
+    levels = sorted(episodes_by_sigma)
+    colour = colors.Normalize(min(levels), max(levels) if len(levels) > 1 else min(levels) + 1)
+    palette = matplotlib.colormaps[cmap]
+    for sigma in levels:
+        batch = jax.device_get(episodes_by_sigma[sigma])
+        if np.ndim(batch.true_poses) != 3:
+            raise ValueError(f"episodes_by_sigma[{sigma}] must be a batch (simulate_many)")
+        for i in range(batch.true_poses.shape[0]):
+            n = int(batch.metrics.steps[i]) + 1
+            xy = batch.true_poses[i, :n, :2]
+            ax.plot(
+                xy[:, 0],
+                xy[:, 1],
+                "-",
+                lw=1,
+                color=palette(colour(sigma)),
+                label=f"σ = {sigma:g}" if i == 0 else None,
+            )
+    ax.legend(fontsize=7)
+    return ax.figure
+
+
+def animate_episode(
+    path: str | os.PathLike, scenario: Scenario, episode: Episode, fps: int = 4, k_sigma=1.0
+) -> Figure:
+    """Save an episode as an animated GIF: one frame per step (true pose, estimate, ellipse).
+
+    Frame ``t`` shows the true path and the estimates up to step ``t`` and the belief
+    ellipse at ``t``; there are ``steps + 1`` frames. The file appears complete or not at
+    all (written under a temporary name, then renamed).
+    """
+    _check_episode(episode)
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise ValueError(f"path must end in .gif, got {str(path)!r}")
+    n = int(episode.metrics.steps) + 1
+    true, means = np.asarray(episode.true_poses[:n]), np.asarray(episode.means[:n])
+    covs = np.asarray(episode.covs[:n])
+    fig = Figure(figsize=(5, 4))
+    FigureCanvasAgg(fig)  # a canvas of its own: no pyplot state, renders headless
+    ax = fig.add_subplot()
+    plot_map(ax, scenario)
+    (true_line,) = ax.plot([], [], "-", color="tab:blue", label="true")
+    (estimate,) = ax.plot([], [], "o", ms=3, color="tab:orange", label="estimate")
+    ellipse = ax.add_patch(Ellipse((0, 0), 0, 0, fill=False, color="tab:orange"))
+    ax.legend(loc="lower right", fontsize=7)
+
+    def frame(t):
+        true_line.set_data(true[: t + 1, 0], true[: t + 1, 1])
+        estimate.set_data(means[: t + 1, 0], means[: t + 1, 1])
+        w, h, angle = ellipse_axes(covs[t, :2, :2], k_sigma)
+        ellipse.set_center(means[t, :2])
+        ellipse.set_width(w)
+        ellipse.set_height(h)
+        ellipse.set_angle(angle)
+        ax.set_title(f"{scenario.name}: step {t} of {n - 1}")
+        return true_line, estimate, ellipse
+
+    movie = animation.FuncAnimation(fig, frame, frames=n, blit=False)
+    tmp = path.with_name(f".{path.stem}.tmp.gif")
+    movie.save(tmp, writer=animation.PillowWriter(fps=fps))
+    os.replace(tmp, path)
+    return fig

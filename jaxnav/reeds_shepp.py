@@ -82,7 +82,9 @@ works but compiles slowly; prefer those two.
 Which functions validate: the public wrappers (:func:`all_paths`, :func:`shortest`,
 :func:`distance`, :func:`integrate`, :func:`pose_at`, :func:`sample`, :func:`controls`,
 :func:`length`) raise ``ValueError`` naming the field for concrete inputs of the wrong shape,
-non-finite values, ``turning_radius ≤ 0``, ``v_max ≤ 0``, ``dt ≤ 0`` or ``horizon < 1``.
+bools or other non-real values, non-finite values, ``turning_radius ≤ 0``, ``v_max ≤ 0``,
+``dt ≤ 0``, ``horizon < 1``, or a goal so many turning radii away that the formulas would
+overflow (``sqrt(finfo.max) / 16``).
 Traced inputs (inside ``jit``/``vmap``/``grad``) skip validation. All functions keep the
 floating dtype of the poses / lengths they are given.
 """
@@ -850,8 +852,8 @@ def _check_array(name, x, shape=None, ndim=None):
         a = np.asarray(x)
     except Exception as err:  # pragma: no cover - exotic inputs
         raise ValueError(f"{name} must be an array, got {type(x).__name__}") from err
-    if a.dtype == object or not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
-        raise ValueError(f"{name} must be numeric, got dtype {a.dtype}")
+    if a.dtype.kind not in "iuf":  # bools, text, objects, complex
+        raise ValueError(f"{name} must be real numbers, got dtype {a.dtype}")
     if shape is not None and a.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
     if ndim is not None and a.ndim != ndim:
@@ -869,6 +871,26 @@ def _check_positive(name, v):
     a = _check_array(name, v, shape=())
     if a is not None and not a > 0:
         raise ValueError(f"{name} must be > 0, got {a}")
+
+
+def _check_scale(start, goal, turning_radius):
+    """Refuse goals so far away (in turning radii) that the word formulas would overflow.
+
+    The formulas square the goal's coordinates in the start frame divided by ``r``; beyond
+    ``sqrt(finfo.max) / 16`` (8e152 in float64, 1e18 in float32) they return NaN.
+    """
+    if not all(_concrete(a) for a in (start, goal, turning_radius)):
+        return
+    dtype = _float_dtype(start, goal)
+    shift = np.abs(np.asarray(goal, np.float64)[:2] - np.asarray(start, np.float64)[:2])
+    with np.errstate(over="ignore", divide="ignore"):
+        scale = float(np.sum(shift) / np.float64(turning_radius))
+    limit = math.sqrt(float(jnp.finfo(dtype).max)) / 16
+    if not scale <= limit:
+        raise ValueError(
+            f"turning_radius too small for the distance: |goal - start| / turning_radius = "
+            f"{scale:.3g} exceeds {limit:.3g}, the limit of {np.dtype(dtype).name}"
+        )
 
 
 def _check_path(path):
@@ -925,6 +947,7 @@ def all_paths(
     _check_pose("start", start)
     _check_pose("goal", goal)
     _check_positive("turning_radius", turning_radius)
+    _check_scale(start, goal, turning_radius)
     return _all_paths(start, goal, turning_radius)
 
 
@@ -953,6 +976,7 @@ def shortest(
     _check_pose("start", start)
     _check_pose("goal", goal)
     _check_positive("turning_radius", turning_radius)
+    _check_scale(start, goal, turning_radius)
     return _shortest(start, goal, turning_radius)
 
 
@@ -981,6 +1005,7 @@ def distance(
     _check_pose("start", start)
     _check_pose("goal", goal)
     _check_positive("turning_radius", turning_radius)
+    _check_scale(start, goal, turning_radius)
     return _distance(start, goal, turning_radius)
 
 

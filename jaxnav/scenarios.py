@@ -28,7 +28,10 @@ Scenarios are stored as TOML (read with :mod:`tomllib`, written with ``tomli_w``
     bounds = [5.0, 15.0, 10.0, 18.0] # xmin, xmax, ymin, ymax, for plots (optional)
 
 The paper's scenarios ship with the package (``paper-fig4a``, ``paper-fig4b``,
-``paper-fig5``, ``paper-fig2``); :func:`load` takes such a name or a path.
+``paper-fig5``, ``paper-fig2``); :func:`load` takes such a name or a path. Files are checked
+strictly: a table or key not in this schema (a typo would otherwise fall back to a default),
+a number given as text or a bool, or any invalid value is refused with a ``ValueError`` that
+names the file and the field.
 """
 
 from __future__ import annotations
@@ -132,41 +135,80 @@ _DATA_FIELDS = [f.name for f in dataclasses.fields(Scenario) if f.name not in ("
 jax.tree_util.register_dataclass(Scenario, data_fields=_DATA_FIELDS, meta_fields=["name", "bounds"])
 
 
-def _positive(name: str, value) -> float:
+def _numeric(name: str, value) -> np.ndarray:
+    """``value`` as a float64 array if it holds only real numbers (no bools, no strings)."""
+    if isinstance(value, jax.core.Tracer):
+        raise ValueError(f"{name} must be a concrete value (validate before jit), got a tracer")
     try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nested lists
+        raise ValueError(f"{name} must be numeric, got {value!r}") from None
+    if arr.dtype.kind not in "iuf":  # b: bool, U/S: text, O: mixed or ragged, c: complex
+        raise ValueError(f"{name} must be numeric, got {value!r}")
+    return arr.astype(np.float64)
+
+
+def _scalar(name: str, value) -> float:
+    arr = _numeric(name, value)
+    if arr.shape != ():
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return float(arr)
+
+
+def _positive(name: str, value) -> float:
+    value = _scalar(name, value)
     if not math.isfinite(value) or value <= 0:
         raise ValueError(f"{name} must be finite and > 0, got {value}")
     return value
 
 
 def _nonnegative(name: str, value) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    value = _scalar(name, value)
     if not math.isfinite(value) or value < 0:
         raise ValueError(f"{name} must be finite and >= 0, got {value}")
     return value
 
 
+def _shape_text(shape: tuple[int | None, ...]) -> str:
+    """``(3,)``, ``(M, 2)``: a shape as Python prints it, None as M."""
+    dims = ["M" if d is None else str(d) for d in shape]
+    return "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
+
+
 def _finite_array(name: str, value, shape: tuple[int | None, ...]) -> np.ndarray:
     """``value`` as a float array of ``shape`` (None = any size), finite, else ValueError."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be numeric, got {value!r}") from None
+    arr = _numeric(name, value)
     wrong = arr.ndim != len(shape) or any(
         s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
     )
     if wrong:
-        want = "(" + ", ".join("M" if s is None else str(s) for s in shape) + ")"
-        raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
+        raise ValueError(f"{name} must have shape {_shape_text(shape)}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     return arr
+
+
+def _obstacles(value) -> np.ndarray:
+    """Obstacle points (M, 2); an empty sequence (or None) means no obstacles."""
+    if value is None:
+        return np.zeros((0, 2))
+    arr = _numeric("obstacles", value)
+    if arr.shape == (0,):  # [] or (): no obstacles
+        return np.zeros((0, 2))
+    return _finite_array("obstacles", arr, (None, 2))
+
+
+def _dtype(dtype):
+    """The floating dtype of a scenario's arrays (default: JAX's default float)."""
+    if dtype is None:
+        return jnp.zeros(()).dtype
+    try:
+        dtype = np.dtype(dtype)
+    except TypeError:
+        raise ValueError(f"dtype must be float32 or float64, got {dtype!r}") from None
+    if dtype not in (np.float32, np.float64):
+        raise ValueError(f"dtype must be float32 or float64, got {dtype}")
+    return dtype
 
 
 def _covariance(name: str, std, cov, dim: int) -> np.ndarray:
@@ -217,8 +259,7 @@ def make_scenario(
     """
     start = _finite_array("start", start, (3,))
     goal = _finite_array("goal", goal, (3,))
-    obstacles = np.asarray(obstacles, dtype=np.float64) if len(obstacles) else np.zeros((0, 2))
-    obstacles = _finite_array("obstacles", obstacles, (None, 2))
+    obstacles = _obstacles(obstacles)
     m = obstacles.shape[0]
     radii = np.zeros(m) if obstacle_radii is None else obstacle_radii
     radii = _finite_array("obstacle_radii", radii, (m,))
@@ -243,21 +284,93 @@ def make_scenario(
         Q=_covariance("actuator", actuator_std, actuator_cov, 2),
         R=_covariance("sensor", sensor_std, sensor_cov, 3),
     )
-    dtype = dtype or jnp.zeros(()).dtype
+    dtype = _dtype(dtype)
     arrays = {k: jnp.asarray(v, dtype=dtype) for k, v in values.items()}
     return Scenario(**arrays, name=name, bounds=bounds)
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """Check a :class:`Scenario`'s fields again (one changed with ``dataclasses.replace``).
+
+    Shapes always (also of traced fields); values, when concrete, as :func:`make_scenario`
+    does: finite, ``goal_eps``, ``v_max``, ``omega_max`` > 0, radii >= 0, covariances
+    symmetric positive definite. ``plan`` and ``simulate`` call it on their argument.
+
+    Raises:
+        ValueError: ``scenario`` is no Scenario, or a field (``scenario.<field>``) is bad.
+
+    >>> check_scenario(dataclasses.replace(load("paper-fig4a"), goal_eps=jnp.asarray(0.0)))
+    Traceback (most recent call last):
+    ...
+    ValueError: scenario.goal_eps must be finite and > 0, got 0.0
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    m = jnp.shape(scenario.obstacles)[0] if jnp.ndim(scenario.obstacles) == 2 else None
+    shapes = {
+        "start": (3,),
+        "start_cov": (3, 3),
+        "goal": (3,),
+        "goal_eps": (),
+        "obstacles": (m, 2),
+        "obstacle_radii": (m,),
+        "vehicle_radius": (),
+        "v_max": (),
+        "omega_max": (),
+        "Q": (2, 2),
+        "R": (3, 3),
+    }
+    for field, shape in shapes.items():
+        got = jnp.shape(getattr(scenario, field))
+        if got != shape:
+            raise ValueError(f"scenario.{field} must have shape {_shape_text(shape)}, got {got}")
+    leaves = [getattr(scenario, f) for f in shapes]
+    if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
+        return
+    for field in ("start", "goal", "obstacles", "obstacle_radii"):
+        _finite_array(f"scenario.{field}", getattr(scenario, field), shapes[field])
+    for field in ("goal_eps", "v_max", "omega_max"):
+        _positive(f"scenario.{field}", getattr(scenario, field))
+    _nonnegative("scenario.vehicle_radius", scenario.vehicle_radius)
+    if np.any(np.asarray(scenario.obstacle_radii) < 0):
+        raise ValueError("scenario.obstacle_radii must be >= 0")
+    for field, dim in (("start_cov", 3), ("Q", 2), ("R", 3)):
+        check_covariance(f"scenario.{field}", getattr(scenario, field), dim)
+
+
+# The keys each table of a scenario file may hold (anything else is a typo, refused).
+_SCHEMA = {
+    "start": ("pose", "std", "cov"),
+    "goal": ("pose", "eps"),
+    "vehicle": ("v_max", "omega_max", "radius"),
+    "noise": ("actuator_std", "actuator_cov", "sensor_std", "sensor_cov"),
+    "obstacles": ("points", "radii"),
+    "map": ("bounds",),
+}
 
 
 def _table(doc: dict, key: str, source: str) -> dict:
     value = doc.get(key, {})
     if not isinstance(value, dict):
         raise ValueError(f"{source}: [{key}] must be a table, got {type(value).__name__}")
+    unknown = set(value) - set(_SCHEMA[key])
+    if unknown:
+        raise ValueError(
+            f"{source}: unknown key(s) {sorted(unknown)} in [{key}]; expected {list(_SCHEMA[key])}"
+        )
     return value
 
 
 def from_dict(doc: dict, source: str = "scenario") -> Scenario:
-    """A :class:`Scenario` from the TOML schema in the module docstring (as a dict)."""
-    known = {"name", "description", "start", "goal", "vehicle", "noise", "obstacles", "map"}
+    """A :class:`Scenario` from the TOML schema in the module docstring (as a dict).
+
+    Raises:
+        ValueError: an unknown table or key, a missing pose, or any invalid value (the
+            message names ``source`` and the field).
+    """
+    if not isinstance(doc, dict):
+        raise ValueError(f"{source}: a scenario must be a table, got {type(doc).__name__}")
+    known = {"name", "description", *_SCHEMA}
     unknown = set(doc) - known
     if unknown:
         raise ValueError(f"{source}: unknown key(s) {sorted(unknown)}; expected {sorted(known)}")
@@ -267,24 +380,27 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
     for table, key in ((start, "start"), (goal, "goal")):
         if "pose" not in table:
             raise ValueError(f"{source}: missing field {key}.pose (x, y, yaw)")
-    return make_scenario(
-        start["pose"],
-        goal["pose"],
-        start_std=start.get("std"),
-        start_cov=start.get("cov"),
-        goal_eps=goal.get("eps", 0.25),
-        obstacles=obstacles.get("points", ()),
-        obstacle_radii=obstacles.get("radii"),
-        vehicle_radius=vehicle.get("radius", 0.0),
-        v_max=vehicle.get("v_max", 1.0),
-        omega_max=vehicle.get("omega_max", 1.0),
-        actuator_std=noise.get("actuator_std"),
-        actuator_cov=noise.get("actuator_cov"),
-        sensor_std=noise.get("sensor_std"),
-        sensor_cov=noise.get("sensor_cov"),
-        name=doc.get("name", source),
-        bounds=map_.get("bounds"),
-    )
+    try:
+        return make_scenario(
+            start["pose"],
+            goal["pose"],
+            start_std=start.get("std"),
+            start_cov=start.get("cov"),
+            goal_eps=goal.get("eps", 0.25),
+            obstacles=obstacles.get("points", ()),
+            obstacle_radii=obstacles.get("radii"),
+            vehicle_radius=vehicle.get("radius", 0.0),
+            v_max=vehicle.get("v_max", 1.0),
+            omega_max=vehicle.get("omega_max", 1.0),
+            actuator_std=noise.get("actuator_std"),
+            actuator_cov=noise.get("actuator_cov"),
+            sensor_std=noise.get("sensor_std"),
+            sensor_cov=noise.get("sensor_cov"),
+            name=doc.get("name", source),
+            bounds=map_.get("bounds"),
+        )
+    except ValueError as err:
+        raise ValueError(f"{source}: {err}") from None
 
 
 def to_dict(scenario: Scenario) -> dict:

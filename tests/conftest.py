@@ -1,6 +1,34 @@
-"""Test-wide JAX settings: float64 available, and no silent rank promotion (as diffrax)."""
+"""Test-wide settings: JAX with float64 available and no silent rank promotion (as diffrax);
+hypothesis profiles.
+
+Hypothesis profile, chosen with the environment variable ``HYPOTHESIS_PROFILE``:
+
+* ``ci`` (default): few examples, no deadline (the first example of a test compiles), the
+  same examples every run (``derandomize``) and no example database, so CI is reproducible;
+* ``long``: 2000 random examples per test, for a local hunt (``HYPOTHESIS_PROFILE=long
+  pytest tests/test_fuzz.py``); failures are kept in the local example database.
+"""
+
+import os
 
 import jax
+from hypothesis import settings
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True, database=None)
+settings.register_profile("long", max_examples=2000, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+def pytest_collection_finish(session):
+    """Start executing the notebooks in the background when their tests are collected."""
+    if any(item.path.name == "test_notebooks.py" for item in session.items):
+        import tempfile
+        from pathlib import Path
+
+        import notebook_runner
+
+        out = Path(tempfile.mkdtemp(prefix="jaxnav-notebooks-"))
+        session.config.notebook_run = (notebook_runner.start(out), out)

@@ -66,3 +66,25 @@ def blocked_world():
     axis = np.arange(-4, 4.01, 0.25)
     grid = np.stack(np.meshgrid(axis, axis), -1).reshape(-1, 2)
     return uniform_world(grid[np.linalg.norm(grid, axis=1) > 0.5], sigma=0.3)
+
+
+# Padded worlds (tests/test_degenerate.py, tests/test_fuzz.py): plan and simulate compile once
+# per obstacle count, so worlds with fewer obstacles are padded to this count with far-away
+# points. It is blocked_world's count, whose compilations tests/test_planner.py and
+# tests/test_closed_loop.py pay already (with the same config and step limit).
+PADDED_OBSTACLES = 1076
+FAR = 1e3
+"""Distance of the padding points from the origin (world units): never inside an ellipse."""
+
+
+def padded(points, radii=None, count=PADDED_OBSTACLES, offset=(0.0, 0.0)):
+    """``(obstacles (count, 2), radii (count,))``: the given ones, then far-away zero-radius points.
+
+    The padding lies at ``offset + (FAR, -FAR)``, farther than any test world reaches.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    radii = np.zeros(len(points)) if radii is None else np.broadcast_to(radii, len(points))
+    if len(points) > count:
+        raise ValueError(f"{len(points)} obstacles do not fit in {count}")
+    far = np.broadcast_to(np.add(offset, (FAR, -FAR)), (count - len(points), 2))
+    return np.concatenate([points, far]), np.concatenate([radii, np.zeros(len(far))])

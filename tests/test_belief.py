@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 from helpers import FINITE_DIFF, assert_close
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from scipy import stats
 
@@ -169,7 +169,6 @@ def _long_run(b, us, zs, Q, R, do_update):
     return jax.lax.scan(body, b, (us, zs, do_update))[1]
 
 
-@settings(max_examples=30, deadline=None)
 @given(
     seed=st.integers(0, 2**31),
     p0=st.sampled_from([1e-8, 1e3]),
@@ -358,116 +357,11 @@ def test_second_rollout_call_compiles_nothing():
     assert second.count == 0
 
 
-@pytest.mark.parametrize(
-    "call",
-    [
-        lambda: belief.predict(
-            Belief(jnp.zeros(3), jnp.eye(3)), jnp.ones(2), 1.0, jnp.eye(2), "rk"
-        ),
-        lambda: belief.rollout(
-            Belief(jnp.zeros(3), jnp.eye(3)), jnp.ones((2, 2)), 1.0, jnp.eye(2), "x"
-        ),
-    ],
-    ids=["predict", "rollout"],
-)
-def test_unknown_model_raises(call):
-    with pytest.raises(ValueError, match=r"^model:"):
-        call()
-
-
-@pytest.mark.parametrize(
-    ("call", "field"),
-    [
-        (
-            lambda: belief.predict(Belief(jnp.zeros(3), jnp.eye(3)), jnp.ones(2), 1.0, jnp.eye(3)),
-            "Q",
-        ),
-        (
-            lambda: belief.predict(Belief(jnp.zeros(3), jnp.eye(2)), jnp.ones(2), 1.0, jnp.eye(2)),
-            "cov",
-        ),
-        (lambda: belief.update(Belief(jnp.zeros(3), jnp.eye(3)), jnp.ones(2), jnp.eye(3)), "z"),
-        (lambda: belief.update(Belief(jnp.zeros(3), jnp.eye(3)), jnp.ones(3), jnp.eye(2)), "R"),
-        (
-            lambda: belief.update(
-                Belief(jnp.zeros(3), jnp.eye(3)), jnp.ones(2), jnp.eye(2), jnp.eye(2)
-            ),
-            "H",
-        ),
-        (
-            lambda: belief.rollout(
-                Belief(jnp.zeros(3), jnp.eye(3)), jnp.ones((2, 3)), 1.0, jnp.eye(2)
-            ),
-            "us",
-        ),
-        (
-            lambda: belief.rollout(Belief(jnp.zeros(3), jnp.eye(3)), jnp.ones(2), 1.0, jnp.eye(2)),
-            "us",
-        ),
-    ],
-)
-def test_static_shape_errors_name_the_field(call, field):
-    with pytest.raises(ValueError, match=f"^{field}:"):
-        call()
-
-
 # ---------------------------------------------------------------------------------------
 # Validation at the boundary
 
-_NAN = float("nan")
 _GOOD3 = [[0.04, 0.01, 0.0], [0.01, 0.04, 0.0], [0.0, 0.0, 0.01]]
-VALIDATION_CASES = [
-    # (id, call, field, message fragment)
-    ("Q-shape", lambda: belief.check_covariance("Q", np.eye(3), 2), "Q", "shape"),
-    ("Q-nan", lambda: belief.check_covariance("Q", [[1.0, 0], [0, _NAN]], 2), "Q", "non-finite"),
-    ("Q-inf", lambda: belief.check_covariance("Q", [[np.inf, 0], [0, 1]], 2), "Q", "non-finite"),
-    ("Q-asym", lambda: belief.check_covariance("Q", [[1.0, 0.5], [0.4, 1]], 2), "Q", "symmetric"),
-    ("Q-not-pd", lambda: belief.check_covariance("Q", [[1.0, 2], [2, 1]], 2), "Q", "positive"),
-    ("Q-zero", lambda: belief.check_covariance("Q", np.zeros((2, 2)), 2), "Q", "positive"),
-    ("Q-text", lambda: belief.check_covariance("Q", [["a", "b"], ["c", "d"]], 2), "Q", "real"),
-    ("R-shape", lambda: belief.check_covariance("R", np.eye(2), 3), "R", "shape"),
-    ("R-not-pd", lambda: belief.check_covariance("R", -np.eye(3), 3), "R", "positive"),
-    ("R-asym", lambda: belief.check_covariance("R", np.triu(np.ones((3, 3))), 3), "R", "symmetric"),
-    ("cov-shape", lambda: belief.make_belief(np.zeros(3), np.eye(2)), "cov", "shape"),
-    (
-        "cov-nan",
-        lambda: belief.make_belief(np.zeros(3), np.full((3, 3), _NAN)),
-        "cov",
-        "non-finite",
-    ),
-    ("cov-asym", lambda: belief.make_belief(np.zeros(3), np.triu(np.ones((3, 3)))), "cov", "symm"),
-    (
-        "cov-not-pd",
-        lambda: belief.make_belief(np.zeros(3), np.diag([1.0, -1, 1])),
-        "cov",
-        "positive",
-    ),
-    ("mean-shape", lambda: belief.make_belief(np.zeros(2), _GOOD3), "mean", "shape"),
-    ("mean-nan", lambda: belief.make_belief([0.0, _NAN, 0.0], _GOOD3), "mean", "non-finite"),
-    ("dt-zero", lambda: belief.check_dt(0.0), "dt", "> 0"),
-    ("dt-negative", lambda: belief.check_dt(-0.1), "dt", "> 0"),
-    ("dt-nan", lambda: belief.check_dt(_NAN), "dt", "finite"),
-    ("dt-inf", lambda: belief.check_dt(np.inf), "dt", "finite"),
-    ("dt-array", lambda: belief.check_dt([0.1, 0.2]), "dt", "scalar"),
-    ("us-shape", lambda: belief.check_controls(np.ones((4, 3))), "us", "shape"),
-    ("us-empty", lambda: belief.check_controls(np.ones((0, 2))), "us", "shape"),
-    ("us-nan", lambda: belief.check_controls([[1.0, _NAN]]), "us", "non-finite"),
-    ("us-frac-neg", lambda: belief.check_controls([[[1, 0, 1.5], [1, 0, -0.5]]]), "us", "≥ 0"),
-    ("us-frac-sum", lambda: belief.check_controls([[[1, 0, 0.5], [1, 0, 0.4]]]), "us", "sum to 1"),
-    ("u-shape", lambda: belief.check_controls(np.ones(3), "u", steps=False), "u", "shape"),
-    ("u-frac-sum", lambda: belief.check_controls([[1, 0, 0.9]], "u", steps=False), "u", "sum to 1"),
-]
-
-
-@pytest.mark.parametrize(
-    ("call", "field", "fragment"),
-    [c[1:] for c in VALIDATION_CASES],
-    ids=[c[0] for c in VALIDATION_CASES],
-)
-def test_validation_errors_name_the_field(call, field, fragment):
-    with pytest.raises(ValueError, match=f"^{field}: ") as info:
-        call()
-    assert fragment in str(info.value)
+# Bad input (every field): tests/test_bad_input.py.
 
 
 def test_validation_accepts_good_input():

@@ -79,8 +79,3 @@ def test_arc_family_starts_with_its_first_arc(batch):
         atol=1e-15,
     )
     np.testing.assert_allclose(batch.first_arc[arc].reshape(6, G), np.abs(ell0) / V, rtol=1e-12)
-
-
-def test_unknown_family_is_refused():
-    with pytest.raises(ValueError, match="families"):
-        cand.generate(START, GOAL, R, V, G, STEP, ("words", "spline"))

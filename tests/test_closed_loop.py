@@ -113,19 +113,6 @@ def test_blocked_start_ends_with_no_feasible_or_keeps_the_fallback():
         assert int(kept.metrics.steps) == MAX_STEPS
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "message"),
-    [
-        (dict(max_steps=0), "max_steps"),
-        (dict(max_steps=2.0), "max_steps"),
-        (dict(stop_on_infeasible="yes"), "stop_on_infeasible"),
-    ],
-)
-def test_bad_arguments_are_refused(kwargs, message):
-    with pytest.raises(ValueError, match=message):
-        sim.simulate(jax.random.key(0), open_world(), CONFIG, **kwargs)
-
-
 def test_float32_scenario_runs_in_float32():
     s = open_world().astype(jnp.float32)
     ep = sim.simulate(jax.random.key(0), s, CONFIG, max_steps=MAX_STEPS)

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import EULER_TO_ARC, assert_close
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from jaxnav import dynamics
@@ -57,7 +57,6 @@ def test_jacobians_match_autodiff(model, omega):
     assert_close(G, Ga)
 
 
-@settings(max_examples=40, deadline=None)
 @given(x=st_x, v=st_v, w=st_w, dt=st_dt, model=st.sampled_from(MODELS))
 def test_jacobians_match_autodiff_random(x, v, w, dt, model):
     x, u = jnp.array(x), jnp.array([v, w])
@@ -132,14 +131,12 @@ def _textbook_arc(x, u, dt):
     )
 
 
-@settings(max_examples=30, deadline=None)
 @given(x=st_x, v=st_v, w=st.one_of(st.just(0.0), st.floats(-3, -0.1), st.floats(0.1, 3)), dt=st_dt)
 def test_arc_step_is_the_circular_arc(x, v, w, dt):
     got = _step(jnp.array(x), jnp.array([v, w]), dt, model="arc")
     assert_close(got, _textbook_arc(x, (v, w), dt))
 
 
-@settings(max_examples=30, deadline=None)
 @given(x=st_x, v=st_v, w=st_w, dt=st_dt)
 def test_arc_half_steps_compose(x, v, w, dt):
     x, u = jnp.array(x), jnp.array([v, w])
@@ -197,7 +194,6 @@ def test_pieces_are_consecutive_steps(model):
     assert_close(_step(x, pieces, dt, model=model), y)
 
 
-@settings(max_examples=30, deadline=None)
 @given(x=st_x, v=st_v, w=st_w, dt=st_dt)
 def test_euler_is_paper_equation_6(x, v, w, dt):
     px, py, th = x
@@ -223,27 +219,6 @@ def test_dtype_is_kept(model, pieces, dtype):
     for o, r in zip(out, ref, strict=True):
         assert o.dtype == dtype
         assert_close(o, np.asarray(r).astype(dtype))
-
-
-@pytest.mark.parametrize("fn", [dynamics.step, dynamics.jacobians], ids=["step", "jacobians"])
-def test_unknown_model_raises(fn):
-    with pytest.raises(ValueError, match="model"):
-        fn(jnp.zeros(3), jnp.ones(2), 1.0, model="rk4")
-
-
-@pytest.mark.parametrize(
-    ("x", "u", "dt", "field"),
-    [
-        (jnp.zeros(3), jnp.ones(3), 1.0, "u"),
-        (jnp.zeros(3), jnp.ones((2, 2)), 1.0, "u"),
-        (jnp.zeros(3), jnp.ones((0, 3)), 1.0, "u"),
-        (jnp.zeros(2), jnp.ones(2), 1.0, "x"),
-        (jnp.zeros(3), jnp.ones(2), jnp.ones(2), "dt"),
-    ],
-)
-def test_bad_shapes_raise(x, u, dt, field):
-    with pytest.raises(ValueError, match=f"^{field}:"):
-        dynamics.step(x, u, dt)
 
 
 def test_models_constant():

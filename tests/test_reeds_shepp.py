@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import RS_CLOSURE, RS_FLOAT32, RS_LENGTH, assert_close
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from jaxnav import reeds_shepp as rs
@@ -471,7 +471,6 @@ def test_continuity_under_tiny_goal_perturbations(generic_pairs):
         assert np.max(np.abs(moved - d)) <= 1e-7
 
 
-@settings(max_examples=25, deadline=None)
 @given(
     st.lists(st.floats(-4, 4), min_size=3, max_size=3),
     st.floats(0.05, 20.0),
@@ -772,39 +771,8 @@ def test_gradients_finite_and_match_finite_differences(generic_pairs):
     assert_close(euler[generic], d0[generic], rtol=1e-8, atol=1e-8)
 
 
-def test_validation_errors():
+def test_traced_inputs_skip_validation():
+    """Bad concrete input is refused (tests/test_bad_input.py); traced input is not checked."""
     z, g = np.zeros(3), np.ones(3)
-    for fn in (rs.distance, rs.shortest, rs.all_paths):
-        with pytest.raises(ValueError, match="start"):
-            fn(np.zeros(2), g, 1.0)
-        with pytest.raises(ValueError, match="goal"):
-            fn(z, np.array([0.0, np.nan, 0.0]), 1.0)
-        with pytest.raises(ValueError, match="goal"):
-            fn(z, np.array([0.0, np.inf, 0.0]), 1.0)
-        with pytest.raises(ValueError, match="turning_radius"):
-            fn(z, g, 0.0)
-        with pytest.raises(ValueError, match="turning_radius"):
-            fn(z, g, -1.0)
-        with pytest.raises(ValueError, match="turning_radius"):
-            fn(z, g, np.inf)
-    path = ([1, 0], [0.5, 1.0])
-    with pytest.raises(ValueError, match=r"path\.lengths"):
-        rs.integrate(z, ([1, 0], [0.5, np.nan]), 1.0)
-    with pytest.raises(ValueError, match=r"path\.steer"):
-        rs.integrate(z, ([2, 0], [0.5, 1.0]), 1.0)
-    with pytest.raises(ValueError, match="path"):
-        rs.integrate(z, ([1, 0, 1], [0.5, 1.0]), 1.0)
-    with pytest.raises(ValueError, match="dt"):
-        rs.controls(path, 1.0, 1.0, 0.0, 3)
-    with pytest.raises(ValueError, match="v_max"):
-        rs.controls(path, 1.0, -1.0, 0.1, 3)
-    with pytest.raises(ValueError, match="horizon"):
-        rs.controls(path, 1.0, 1.0, 0.1, 0)
-    with pytest.raises(ValueError, match="horizon"):
-        rs.controls(path, 1.0, 1.0, 0.1, 2.0)
-    with pytest.raises(ValueError, match="num"):
-        rs.sample(z, path, 1.0, 0)
-    with pytest.raises(ValueError, match="s"):
-        rs.pose_at(z, path, 1.0, np.nan)
     # traced inputs skip validation and stay jit-safe
     assert np.isfinite(jax.jit(rs.distance)(z, g, 1.0))

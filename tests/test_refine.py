@@ -214,14 +214,8 @@ def test_no_feasible_and_at_goal_decisions_are_not_refined(grazing32, status):
         np.testing.assert_array_equal(a, b_)
 
 
-def test_config_refuses_unknown_optimiser_and_negative_weights():
-    with pytest.raises(ValueError, match="refine_optimizer"):
-        PlannerConfig(refine_optimizer="no_such_optimiser")
-    for name in ("refine_time_weight", "refine_goal_weight"):
-        with pytest.raises(ValueError, match=name):
-            PlannerConfig(**{name: -1.0})
-        with pytest.raises(ValueError, match=name):
-            PlannerConfig(**{name: float("nan")})
+def test_config_accepts_zero_weights():
+    """Zero weights are allowed (bad ones are refused: tests/test_bad_input.py)."""
     assert PlannerConfig(refine_time_weight=0.0, refine_goal_weight=0.0).refine is False
 
 

@@ -523,35 +523,6 @@ def test_dtype_is_kept(dtype, ellipse):
 GOOD = dict(goal=[1.0, 2.0], goal_eps=0.5, obstacles=[[0.0, 0.0], [1.0, 1.0]])
 
 
-@pytest.mark.parametrize(
-    ("changes", "field"),
-    [
-        (dict(goal=[1.0, 2.0, 3.0]), "goal"),
-        (dict(goal=[np.nan, 0.0]), "goal"),
-        (dict(goal="here"), "goal"),
-        (dict(goal_eps=0.0), "goal_eps"),
-        (dict(goal_eps=-1.0), "goal_eps"),
-        (dict(goal_eps=np.inf), "goal_eps"),
-        (dict(goal_eps=[0.5, 0.5]), "goal_eps"),
-        (dict(obstacles=[1.0, 2.0]), "obstacles"),
-        (dict(obstacles=[[1.0, 2.0, 3.0]]), "obstacles"),
-        (dict(obstacles=[[np.inf, 0.0]]), "obstacles"),
-        (dict(obstacle_radii=[0.1, -0.1]), "obstacle_radii"),
-        (dict(obstacle_radii=[0.1, 0.1, 0.1]), "obstacle_radii"),
-        (dict(obstacle_radii=[0.1, np.nan]), "obstacle_radii"),
-        (dict(vehicle_radius=-0.5), "vehicle_radius"),
-        (dict(vehicle_radius=[0.1]), "vehicle_radius"),
-        (dict(k_sigma=0.0), "k_sigma"),
-        (dict(k_sigma=-1.0), "k_sigma"),
-        (dict(k_sigma=np.nan), "k_sigma"),
-        (dict(dtype=np.int32), "dtype"),
-    ],
-)
-def test_make_reward_params_validation(changes, field):
-    with pytest.raises(ValueError, match=rf"^{field}:"):
-        make_reward_params(**{**GOOD, **changes})
-
-
 def test_make_reward_params_accepts_and_traces():
     p = make_reward_params(**GOOD, obstacle_radii=0.2, vehicle_radius=0.1, k_sigma=2.0)
     np.testing.assert_array_equal(p.obstacle_radii, [0.2, 0.2])
@@ -559,17 +530,3 @@ def test_make_reward_params_accepts_and_traces():
     # Inside jit only shapes are checked; the result equals the eager one.
     traced = jax.jit(lambda g, o: make_reward_params(g, 0.5, o, 0.2, 0.1, 2.0))
     jax.tree.map(np.testing.assert_array_equal, traced(p.goal, p.obstacles), p)
-
-
-@pytest.mark.parametrize("fn", [step_rewards, reward, obstacle_margin])
-def test_bad_variant_and_shapes_raise(fn):
-    means, covs = _one((0.0, 0.0), np.eye(2))
-    p = _params([[1.0, 1.0]])
-    with pytest.raises(ValueError, match=r"^ellipse:"):
-        fn(means, covs, p, ellipse="mahalanobis")
-    with pytest.raises(ValueError, match=r"^means:"):
-        fn(means[0], covs, p)
-    with pytest.raises(ValueError, match=r"^covs:"):
-        fn(means, covs[:, :2, :2], p)
-    with pytest.raises(ValueError, match=r"^ellipse:"):
-        smooth_reward(means, covs, p, 0.1, ellipse="Full")

@@ -1,0 +1,352 @@
+"""The ``jaxnav`` command: ``demo``, ``run``, ``sweep`` and ``bench``.
+
+    jaxnav demo [--out DIR]                     the paper's Fig. 4 scenarios, one figure
+    jaxnav run SCENARIO [--sigma S] [--seed K]  one episode: figure (and GIF), metrics
+    jaxnav sweep [--out DIR] [...]              an uncertainty sweep (resumable)
+    jaxnav bench [SECTION ...]                  experiments/bench.py (source checkouts)
+
+``jaxnav COMMAND --help`` explains every option. Bad options and bad inputs (a missing or
+invalid scenario file, a folder that is not a sweep) end with one ``jaxnav: error:`` line
+and exit status 2; nothing is overwritten.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import math
+import runpy
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+from jaxnav import scenarios, sweep
+
+DEMO_RUNS = (("paper-fig4a", 0.1), ("paper-fig4b", 0.2))
+"""The demo's scenarios and their uncertainty (the paper's Fig. 4a and 4b)."""
+
+
+# ---------------------------------------------------------------------------------------
+# argument types: each failure is one line from argparse
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text}")
+    return value
+
+
+def _count(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _variant(text: str) -> str:
+    if text not in sweep.VARIANTS:
+        raise argparse.ArgumentTypeError(
+            f"unknown variant {text!r}; one of {sorted(sweep.VARIANTS)}"
+        )
+    return text
+
+
+def _figure_bytes(fig, suffix: str = "png") -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=suffix, dpi=120)
+    return buffer.getvalue()
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Write ``fig`` to ``path`` atomically (complete or absent); close it; the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    sweep.atomic_write(path, _figure_bytes(fig, path.suffix.lstrip(".")))
+    plt.close(fig)
+    print(f"wrote {path}")
+    return path
+
+
+def _metrics_line(name: str, episode) -> str:
+    from jaxnav.closed_loop import OUTCOME_NAMES
+
+    m = jax.device_get(episode.metrics)
+    return (
+        f"{name}: {OUTCOME_NAMES[int(m.outcome)]} after {int(m.steps)} steps, "
+        f"path {float(m.path_length):.2f}, cusps {int(m.cusps)}, "
+        f"min clearance {float(m.min_clearance):.3f}"
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# commands
+
+
+def demo(args) -> None:
+    """The paper's Fig. 4 scenarios end to end, one figure (``OUT/demo.png``)."""
+    import matplotlib.pyplot as plt
+
+    import jaxnav
+    from jaxnav import plotting
+    from jaxnav.closed_loop import OUTCOME_NAMES
+
+    config = sweep.VARIANTS[args.variant]
+    fig, axes = plt.subplots(1, len(DEMO_RUNS), figsize=(6 * len(DEMO_RUNS), 5))
+    for ax, (name, sigma) in zip(axes, DEMO_RUNS, strict=True):
+        s = scenarios.load(name).with_uncertainty(sigma)
+        t0 = time.perf_counter()
+        first = jaxnav.plan(s.belief, s, config)
+        episode = jaxnav.simulate(jax.random.key(args.seed), s, config)
+        print(f"{_metrics_line(name, episode)} ({time.perf_counter() - t0:.1f} s incl. compile)")
+        plotting.plot_map(ax, s)
+        plotting.plot_decision(ax, s, s.start, first)
+        plotting.plot_episode(ax, episode, label="executed", color="tab:blue")
+        outcome = OUTCOME_NAMES[int(episode.metrics.outcome)]
+        ax.set_title(f"{name}, σ = {sigma:g}: {outcome}")
+        ax.legend(loc="lower right", fontsize=7)
+    args.out.mkdir(parents=True, exist_ok=True)
+    save_figure(fig, args.out / "demo.png")
+
+
+def run(args) -> None:
+    """One closed-loop episode: metrics, ``OUT/run-….png`` and, with ``--gif``, a GIF."""
+    import matplotlib.pyplot as plt
+
+    import jaxnav
+    from jaxnav import plotting
+
+    s = scenarios.load(args.scenario)
+    if args.sigma is not None:
+        s = s.with_uncertainty(args.sigma)
+    config = sweep.VARIANTS[args.variant]
+    first = jaxnav.plan(s.belief, s, config)
+    episode = jaxnav.simulate(jax.random.key(args.seed), s, config, max_steps=args.max_steps)
+    print(_metrics_line(s.name, episode))
+    fig = plt.figure(figsize=(11, 5))
+    grid = fig.add_gridspec(2, 2, width_ratios=(3, 2))
+    ax = fig.add_subplot(grid[:, 0])
+    plotting.plot_map(ax, s)
+    plotting.plot_decision(ax, s, s.start, first)
+    plotting.plot_episode(ax, episode, label="executed")
+    ax.legend(loc="lower right", fontsize=7)
+    ax.set_title(f"{s.name}, {args.variant}, seed {args.seed}")
+    ax_v = fig.add_subplot(grid[0, 1])
+    ax_w = fig.add_subplot(grid[1, 1], sharex=ax_v)
+    steps = int(episode.metrics.steps)
+    plotting.plot_controls(ax_v, ax_w, episode.controls[:steps], config.dt, color="tab:blue")
+    ax_v.set_title("executed controls")
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = f"run-{s.name}-{args.variant}-seed{args.seed}"
+    save_figure(fig, args.out / f"{stem}.png")
+    if args.gif:
+        plotting.animate_episode(args.out / f"{stem}.gif", s, episode)
+        print(f"wrote {args.out / f'{stem}.gif'}")
+
+
+def sweep_plots(out: Path, table, scenario_map, variant_map, sigmas, paths: int, chunk, steps):
+    """Rates, path length and decision paths of a sweep, written to ``OUT/*.png``."""
+    import matplotlib.pyplot as plt
+
+    from jaxnav import plotting
+
+    names = list(scenario_map)
+    for file, metrics in (
+        ("rates.png", ("success", "collision")),
+        ("path_length.png", ("path_length",)),
+    ):
+        fig, axes = plt.subplots(
+            len(metrics), len(names), figsize=(4.5 * len(names), 3.2 * len(metrics)), squeeze=False
+        )
+        for row, metric in enumerate(metrics):
+            for col, name in enumerate(names):
+                plotting.plot_sweep(axes[row, col], table, metric, scenario=name)
+                axes[row, col].set_title(name, fontsize=9)
+        save_figure(fig, out / file)
+    if paths:
+        variant = next(iter(variant_map))
+        fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 5), squeeze=False)
+        for ax, name in zip(axes[0], names, strict=True):
+            s = scenario_map[name]
+            episodes = sweep.sample_paths(s, variant_map[variant], sigmas, paths, chunk, steps)
+            plotting.plot_map(ax, s)
+            plotting.plot_sweep_paths(ax, episodes)
+            ax.set_title(f"{name}, {variant}: first {paths} seeds per σ", fontsize=9)
+        save_figure(fig, out / "paths.png")
+
+
+def sweep_command(args) -> None:
+    """Run or resume a sweep, print and save its summary, draw its plots."""
+    scenario_map = sweep.resolve_scenarios(args.scenarios)
+    variant_map = sweep.resolve_variants(args.variants)
+    rows = sweep.run(
+        args.out,
+        scenario_map.values(),
+        variant_map,
+        sigmas=args.sigmas,
+        seeds=args.seeds,
+        chunk=args.chunk,
+        max_steps=args.max_steps,
+        progress=not args.quiet,
+    )
+    table = sweep.write_summary(args.out, rows)
+    print(sweep.summary_text(table), end="")
+    print(f"wrote {args.out / sweep.EPISODES} ({len(rows)} episodes of this grid)")
+    if not args.no_plots:
+        paths = min(args.paths, args.seeds)
+        sweep_plots(
+            args.out,
+            table,
+            scenario_map,
+            variant_map,
+            args.sigmas,
+            paths,
+            args.chunk,
+            args.max_steps,
+        )
+
+
+def bench(args) -> None:
+    """Run ``experiments/bench.py`` of the source checkout this package was installed from."""
+    script = Path(__file__).resolve().parents[1] / "experiments" / "bench.py"
+    if not script.is_file():
+        raise ValueError(f"jaxnav bench needs a source checkout: {script} not found")
+    sys.argv = [str(script), *args.sections]
+    runpy.run_path(str(script), run_name="__main__")
+
+
+# ---------------------------------------------------------------------------------------
+# the parser
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the usage is one ``--help`` away)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def parser() -> argparse.ArgumentParser:
+    """The ``jaxnav`` argument parser (one sub-parser per command)."""
+    top = _Parser(prog="jaxnav", description="Belief-space decision making for a car-like vehicle.")
+    commands = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = commands.add_parser("demo", help="the paper's Fig. 4 scenarios end to end, one figure")
+    p.description = (
+        "Run one closed-loop episode of paper-fig4a (all std 0.1) and paper-fig4b (all std "
+        "0.2) with the default planner (or --variant), print their metrics and write "
+        "OUT/demo.png."
+    )
+    p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures)")
+    p.add_argument("--seed", type=_count(0), default=0, help="PRNG seed of the episodes (0)")
+    p.add_argument("--variant", type=_variant, default="default", help="planner variant (default)")
+    p.set_defaults(handler=demo)
+
+    p = commands.add_parser("run", help="one episode of a scenario: metrics, figure, GIF")
+    p.description = "Plan and run one closed-loop episode; print its metrics and draw it."
+    p.add_argument(
+        "scenario", help=f"built-in name ({', '.join(scenarios.builtin_names())}) or .toml"
+    )
+    p.add_argument("--sigma", type=_positive_float, help="set every std to SIGMA (default: file's)")
+    p.add_argument("--seed", type=_count(0), default=0, help="PRNG seed (0)")
+    p.add_argument("--variant", type=_variant, default="default", help="planner variant (default)")
+    p.add_argument("--max-steps", type=_count(1), default=60, help="step limit (60)")
+    p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures)")
+    p.add_argument("--gif", action="store_true", help="also write an animated GIF of the episode")
+    p.add_argument("--x64", action="store_true", help="compute in float64")
+    p.set_defaults(handler=run)
+
+    p = commands.add_parser("sweep", help="closed-loop episodes over a grid of σ (resumable)")
+    p.description = (
+        "Run episodes over scenarios x planner variants x σ levels x seeds. Every finished "
+        "chunk of episodes is appended to OUT/episodes.csv; re-running with the same --out "
+        "resumes and runs only what is missing. Writes OUT/summary.csv, OUT/summary.txt and "
+        "the plots rates.png, path_length.png and paths.png. Variants: "
+        + "; ".join(f"{k} = {v}" for k, v in _variant_help().items())
+    )
+    p.add_argument("--out", type=Path, default=Path("sweep"), help="output folder (sweep)")
+    p.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=list(sweep.DEFAULT_SCENARIOS),
+        metavar="SCENARIO",
+        help=f"built-in names or .toml paths (default: {' '.join(sweep.DEFAULT_SCENARIOS)})",
+    )
+    p.add_argument(
+        "--variants",
+        nargs="+",
+        type=_variant,
+        default=list(sweep.DEFAULT_VARIANTS),
+        metavar="VARIANT",
+        help=f"planner variants (default: {' '.join(sweep.DEFAULT_VARIANTS)})",
+    )
+    p.add_argument(
+        "--sigmas",
+        nargs="+",
+        type=_positive_float,
+        default=list(sweep.DEFAULT_SIGMAS),
+        metavar="SIGMA",
+        help="uncertainty levels (default: 0.05 0.1 ... 0.4)",
+    )
+    p.add_argument("--seeds", type=_count(1), default=40, help="episodes per cell (40)")
+    p.add_argument("--chunk", type=_count(1), default=10, help="episodes per durable write (10)")
+    p.add_argument("--max-steps", type=_count(1), default=60, help="step limit (60)")
+    p.add_argument("--paths", type=_count(0), default=3, help="seeds per σ in paths.png (3)")
+    p.add_argument("--no-plots", action="store_true", help="write no plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--x64", action="store_true", help="compute in float64")
+    p.set_defaults(handler=sweep_command)
+
+    p = commands.add_parser("bench", help="the benchmarks of experiments/bench.py")
+    p.description = "Run experiments/bench.py (needs a source checkout and the test extra)."
+    p.add_argument("sections", nargs="*", help="sections to run (default: all)")
+    p.set_defaults(handler=bench)
+    return top
+
+
+def _variant_help() -> dict[str, str]:
+    default = sweep.VARIANTS["default"]
+    short = {}
+    for name, config in sweep.VARIANTS.items():
+        changed = [
+            f"{f}={getattr(config, f)!r}"
+            for f in type(config).__dataclass_fields__
+            if getattr(config, f) != getattr(default, f)
+        ]
+        short[name] = ", ".join(changed) or "PlannerConfig()"
+    return short
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``jaxnav`` console script; the exit status."""
+    args = parser().parse_args(argv)
+    if getattr(args, "x64", False):
+        jax.config.update("jax_enable_x64", True)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    try:
+        args.handler(args)
+    except (ValueError, OSError) as e:
+        print(f"jaxnav: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("jaxnav: interrupted; finished episodes are saved, re-run to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
