@@ -88,3 +88,21 @@ def padded(points, radii=None, count=PADDED_OBSTACLES, offset=(0.0, 0.0)):
         raise ValueError(f"{len(points)} obstacles do not fit in {count}")
     far = np.broadcast_to(np.add(offset, (FAR, -FAR)), (count - len(points), 2))
     return np.concatenate([points, far]), np.concatenate([radii, np.zeros(len(far))])
+
+
+BASE = dict(
+    start=[0.0, 0.0, 0.0],
+    goal=[3.0, 1.0, 0.0],
+    start_std=[0.1, 0.1, 0.05],
+    actuator_std=[0.1, 0.1],
+    sensor_std=[0.1, 0.1, 0.1],
+    obstacles=[[1.5, 0.5], [2.0, -1.0]],
+)
+"""Keyword arguments of a small valid scenario (two obstacles)."""
+
+
+def build(**changes):
+    """The scenario of :data:`BASE` with ``changes`` applied (for validation tests)."""
+    from jaxnav.scenarios import make_scenario
+
+    return make_scenario(**{**BASE, **changes})

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import tomli_w
+from helpers import build
 
 import jaxnav
 from jaxnav import belief, dynamics, planner, scenarios
@@ -28,7 +29,6 @@ from jaxnav import reeds_shepp as rs
 from jaxnav import reward as rw
 from jaxnav.belief import Belief
 from jaxnav.planner import PlannerConfig
-from jaxnav.scenarios import make_scenario
 
 NAN, INF = float("nan"), float("inf")
 
@@ -181,19 +181,6 @@ FILE_CASES = [
 
 # ---------------------------------------------------------------------------------------
 # make_scenario keywords and Scenario methods
-
-BASE = dict(
-    start=[0.0, 0.0, 0.0],
-    goal=[3.0, 1.0, 0.0],
-    start_std=[0.1, 0.1, 0.05],
-    actuator_std=[0.1, 0.1],
-    sensor_std=[0.1, 0.1, 0.1],
-    obstacles=[[1.5, 0.5], [2.0, -1.0]],
-)
-
-
-def build(**changes):
-    return make_scenario(**{**BASE, **changes})
 
 
 def make_case(case_id, changes, match):

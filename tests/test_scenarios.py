@@ -4,22 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import build
 
 from jaxnav import scenarios
-from jaxnav.scenarios import make_scenario
-
-BASE = dict(
-    start=[0.0, 0.0, 0.0],
-    goal=[3.0, 1.0, 0.0],
-    start_std=[0.1, 0.1, 0.05],
-    actuator_std=[0.1, 0.1],
-    sensor_std=[0.1, 0.1, 0.1],
-    obstacles=[[1.5, 0.5], [2.0, -1.0]],
-)
-
-
-def build(**changes):
-    return make_scenario(**{**BASE, **changes})
 
 
 def test_builtins_load_and_are_valid():
