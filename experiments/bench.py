@@ -177,34 +177,56 @@ SECTIONS["belief"] = bench_belief
 
 
 def bench_plan(repeats: int = 7) -> None:
-    """Steady-state latency and compile time of ``plan`` at the default config (1,024
-    durations × all word families, N = 3) on ``paper-fig4b`` (20 obstacle points), candidates
-    scored per second, and the same for :mod:`jaxnav.baseline` (Algorithm 1, one candidate
-    at a time) in the same run."""
+    """Steady-state latency and compile time of ``plan`` on ``paper-fig4b`` at σ = 0.2:
+    the default config (rule ``"chance"``, 128 durations × all families, N = 3) in float32
+    and float64, and, side by side in float32, the paper's rule and ``"chance"`` at equal
+    candidate counts (G = 128 and the former default G = 1024), so that the cost of the
+    collision bound is a ratio measured in one run; candidates scored per second, and the
+    same for :mod:`jaxnav.baseline` (Algorithm 1, one candidate at a time)."""
+    import dataclasses
+
     import jax.numpy as jnp
 
     import jaxnav
     from jaxnav import baseline, planner
 
-    s = jaxnav.scenarios.load("paper-fig4b")
-    print(f"scenario {s.name}: {s.obstacles.shape[0]} obstacle points")
-    rates = {}
-    for dtype in (jnp.float32, jnp.float64):
+    s = jaxnav.scenarios.load("paper-fig4b").with_uncertainty(0.2)
+    print(f"scenario {s.name} at σ = 0.2: {s.obstacles.shape[0]} obstacle points")
+    default = jaxnav.PlannerConfig()
+    runs = [
+        ("default", jnp.float32, default),
+        ("default", jnp.float64, default),
+        ("paper G=128", jnp.float32, dataclasses.replace(default, rule="paper")),
+        (
+            "paper G=1024",
+            jnp.float32,
+            dataclasses.replace(default, rule="paper", num_durations=1024),
+        ),
+        ("chance G=1024", jnp.float32, dataclasses.replace(default, num_durations=1024)),
+    ]
+    rates, times = {}, {}
+    for label, dtype, config in runs:
         sd = s.astype(dtype)
-        config = jaxnav.PlannerConfig()
-        t_compile = compile_seconds(planner._plan_jit, sd.belief, sd, config)
+        t_compile = compile_seconds(planner._plan_jit, sd.belief, sd.traced(), config)
         d = jax.block_until_ready(jaxnav.plan(sd.belief, sd, config))
         t = median_seconds(lambda sd=sd, config=config: jaxnav.plan(sd.belief, sd, config), repeats)
         count = planner.num_candidates(config)
-        rates[jnp.dtype(dtype).name] = count / t
+        key = f"{label} {jnp.dtype(dtype).name}"
+        rates[key], times[key] = count / t, t
         print(
-            f"{jnp.dtype(dtype).name:>8}: {t * 1e3:7.1f} ms per decision, {count:,} candidates,"
+            f"{key:>22}: {t * 1e3:7.1f} ms per decision, {count:,} candidates,"
             f" {count / t / 1e6:6.2f} M candidates/s, compile {t_compile:.1f} s"
-            f" (status {planner.STATUS_NAMES[int(d.status)]})"
+            f" (status {planner.STATUS_NAMES[int(d.status)]}, risk {float(d.risk):.3g})"
         )
+    for g in (128, 1024):
+        default_key = "default float32" if g == 128 else f"chance G={g} float32"
+        ratio = times[default_key] / times[f"paper G={g} float32"]
+        print(f"chance / paper decision time at G = {g}: {ratio:.2f}x (target: ≤ 2x)")
+    ratio = times["default float32"] / times["paper G=1024 float32"]
+    print(f"default / former default (paper, G = 1024) decision time: {ratio:.2f}x")
     # The baseline scores candidates one by one until Algorithm 1 stops. Warm up its one
     # Reeds-Shepp call, then time decisions whose search is long (larger uncertainty).
-    config = jaxnav.PlannerConfig(rule="sequential")
+    config = jaxnav.PlannerConfig(rule="sequential", num_durations=1024)
     baseline.decide(s.start, s.start_cov, s, config)
     evaluations, t_base = 0, 0.0
     for sigma in (0.2, 0.3, 0.4):
@@ -216,8 +238,8 @@ def bench_plan(repeats: int = 7) -> None:
     print(
         f"baseline: {evaluations} candidates in {t_base * 1e3:.0f} ms ="
         f" {base_rate:,.0f} candidates/s; plan / baseline (candidates/s):"
-        f" float32 {rates['float32'] / base_rate:,.0f}x,"
-        f" float64 {rates['float64'] / base_rate:,.0f}x"
+        f" float32 {rates['default float32'] / base_rate:,.0f}x,"
+        f" float64 {rates['default float64'] / base_rate:,.0f}x"
     )
     print("targets: ≤ 20 ms per decision, ≥ 1,000× the baseline's candidates/s, compile ≤ 10 s")
 
@@ -232,16 +254,16 @@ SECTIONS["plan"] = bench_plan
 def bench_simulate(max_steps: int = 30) -> None:
     """Episodes and decisions per second of ``simulate_many`` on ``paper-fig4a``,
     compilation timed apart: 1,000 episodes with the paper's Algorithm 1
-    (``rule="sequential"``, 1,024 candidates per decision), and 100 at the default config
-    (55,296 candidates per decision; 1,000 would take over ten minutes here, and the rate is
-    per decision, so 100 measure it), with the time 1,000 would take."""
+    (``rule="sequential"``, 1,024 candidates per decision), and 200 at the default config
+    (rule ``"chance"``, 6,912 candidates per decision and their collision bounds; the rate
+    is per decision, so 200 measure it), with the time 1,000 would take."""
     import jaxnav
     from jaxnav import closed_loop
 
     s = jaxnav.scenarios.load("paper-fig4a").traced()
     for label, config, episodes in (
-        ("sequential", jaxnav.PlannerConfig(rule="sequential"), 1000),
-        ("default", jaxnav.PlannerConfig(), 100),
+        ("sequential", jaxnav.PlannerConfig(rule="sequential", num_durations=1024), 1000),
+        ("default", jaxnav.PlannerConfig(), 200),
     ):
         keys = jax.random.split(jax.random.key(0), episodes)
         t_compile = compile_seconds(

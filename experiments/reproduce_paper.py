@@ -27,7 +27,7 @@ from jaxnav import reeds_shepp as rs
 from jaxnav.closed_loop import OUTCOME_NAMES
 from jaxnav.planner import STATUS_NAMES
 
-CONFIG = jaxnav.PlannerConfig(rule="sequential")
+CONFIG = jaxnav.PlannerConfig(rule="sequential", num_durations=1024)
 MAX_STEPS = 60
 WALL_X, ROW_SPACING = 10.9, 0.31  # the middle column of the Fig. 4 wall, its row spacing
 

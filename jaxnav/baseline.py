@@ -91,17 +91,23 @@ def euler_piece(x, v, w, tau):
     return new, F, G
 
 
-def predict(mean, cov, pieces, dt, Q, model="arc"):
+def predict(mean, cov, pieces, dt, Q, model="arc", noise="additive"):
     """One EKF prediction over a step of pieces (v, omega, fraction): eqs. (7)-(8).
 
     The velocity error is constant over the step, so F and G of the step are the chained
-    piece Jacobians: F = F_P ... F_1, G = sum_i F_P ... F_(i+1) G_i.
+    piece Jacobians: F = F_P ... F_1, G = sum_i F_P ... F_(i+1) G_i diag(gains_i), where a
+    braked piece (zero twist) has gains 0 and a moving one 1 ("additive"), or |v|, |omega|
+    ("proportional").
     """
     piece = arc_piece if model == "arc" else euler_piece
     x, F, G = np.asarray(mean, float), np.eye(3), np.zeros((3, 2))
     for v, w, frac in pieces:
         x, Fi, Gi = piece(x, v, w, frac * dt)
-        F, G = Fi @ F, Fi @ G + Gi
+        if noise == "proportional":
+            gains = np.array([abs(v), abs(w)])
+        else:
+            gains = np.full(2, 1.0 if (v != 0 or w != 0) else 0.0)
+        F, G = Fi @ F, Fi @ G + Gi * gains
     P = F @ cov @ F.T + G @ Q @ G.T
     return x, 0.5 * (P + P.T)
 
@@ -186,7 +192,7 @@ def decide(mean, cov, scenario, config) -> BaselineDecision:
         ells[0] = gear * v_max * (tau0 + k * step)
         m, P, means, covs = mean, cov, [], []
         for pieces in controls(steer, ells, r, v_max, config.dt, config.horizon):
-            m, P = predict(m, P, pieces, config.dt, Q, config.model)
+            m, P = predict(m, P, pieces, config.dt, Q, config.model, scenario.noise_model)
             means.append(m)
             covs.append(P)
         value = reward(means, covs, goal, float(scenario.goal_eps), obstacles, rho, config.k_sigma)

@@ -43,6 +43,7 @@ __all__ = [
     "check_dt",
     "make_belief",
     "predict",
+    "predict_within",
     "rollout",
     "update",
 ]
@@ -256,6 +257,7 @@ def predict(
     dt: float | Float[ArrayLike, ""],
     Q: Float[ArrayLike, "2 2"],
     model: str = "arc",
+    noise: str = "additive",
 ) -> Belief:
     """EKF prediction of one step (paper eqs. 7–8).
 
@@ -271,6 +273,8 @@ def predict(
         dt: time step [s].
         Q: (2, 2) covariance of the velocity error (w_v [m/s], w_ω [rad/s]).
         model: ``"arc"`` (exact, default) or ``"euler"`` (the paper's). Static.
+        noise: how ``w`` enters each piece, :data:`jaxnav.dynamics.NOISE_MODELS`
+            (default ``"additive"``; a braked piece, zero twist, adds no noise). Static.
 
     Returns:
         The predicted belief, in ``b.mean``'s dtype.
@@ -288,11 +292,49 @@ def predict(
     dtype = _dtype(b)
     if jnp.shape(b.mean) != (3,):
         raise ValueError(f"mean: expected shape (3,) (vmap for batches), got {jnp.shape(b.mean)}")
-    x, t = dynamics._terms(jnp.asarray(b.mean, dtype), u, dt, model)
+    x, t = dynamics._terms(jnp.asarray(b.mean, dtype), u, dt, model, noise)
     P = _cov_entries(jnp.asarray(b.cov, dtype))
     n00, n01, n02, n11, n12, n22 = _cov_step(P, t, _q_entries(jnp.asarray(Q, dtype)))
     cov = jnp.stack([n00, n01, n02, n01, n11, n12, n02, n12, n22]).reshape(3, 3)
     return Belief(dynamics._mean(x, t), cov)
+
+
+def predict_within(
+    b: Belief,
+    pieces: Float[ArrayLike, "P 3"],
+    levels: Float[ArrayLike, " K"],
+    dt: float | Float[ArrayLike, ""],
+    Q: Float[ArrayLike, "2 2"],
+    model: str = "arc",
+    noise: str = "additive",
+) -> Belief:
+    """The predicted beliefs at fractions ``levels`` of one step (K,), batched.
+
+    Equal to :func:`predict` of ``jaxnav.dynamics.truncate(pieces, s)`` for each ``s`` in
+    ``levels`` (drive up to ``s · dt``, then brake), computed with one sin/cos per level:
+    the pieces before ``s`` are chained once for all levels.
+
+    >>> import jax.numpy as jnp, numpy as np
+    >>> b = Belief(jnp.zeros(3), 0.01 * jnp.eye(3))
+    >>> bs = predict_within(b, jnp.array([[1.0, 0.0, 1.0]]), jnp.array([0.5, 1.0]), 1.0,
+    ...                     0.04 * jnp.eye(2))
+    >>> print(np.asarray(bs.mean[:, 0], float).round(4), np.asarray(bs.cov[:, 0, 0]).round(4))
+    [0.5 1. ] [0.02 0.05]
+    """
+    dtype = _dtype(b)
+    pieces = jnp.asarray(pieces, dtype)
+    if pieces.ndim != 2 or pieces.shape[1] != 3:
+        raise ValueError(f"pieces: expected shape (P, 3), got {pieces.shape}")
+    mean = jnp.asarray(b.mean, dtype)
+    dt = jnp.asarray(dt, dtype)
+    t = dynamics._terms_at(
+        jnp.cos(mean[2]), jnp.sin(mean[2]), pieces, dt, jnp.asarray(levels, dtype), model, noise
+    )
+    P = _cov_entries(jnp.asarray(b.cov, dtype))
+    n00, n01, n02, n11, n12, n22 = _cov_step(P, t, _q_entries(jnp.asarray(Q, dtype)))
+    cov = jnp.stack([n00, n01, n02, n01, n11, n12, n02, n12, n22], axis=-1)
+    means = mean[None, :] + jnp.stack([t.DX, t.DY, t.turn], axis=-1)
+    return Belief(means, cov.reshape(-1, 3, 3))
 
 
 def _cov_entries(P: Array) -> tuple[Array, ...]:
@@ -403,6 +445,7 @@ def rollout(
     dt: float | Float[ArrayLike, ""],
     Q: Float[ArrayLike, "2 2"],
     model: str = "arc",
+    noise: str = "additive",
 ) -> Belief:
     """N-step open-loop belief prediction (paper eq. 12): ``predict`` N times, no update.
 
@@ -413,6 +456,7 @@ def rollout(
         dt: time step [s].
         Q: (2, 2) velocity-error covariance, the same each step.
         model: ``"arc"`` or ``"euler"``. Static.
+        noise: :data:`jaxnav.dynamics.NOISE_MODELS`, as for :func:`predict`. Static.
 
     Returns:
         The predicted beliefs of steps k+1 … k+N, stacked: ``mean`` (N, 3), ``cov``
@@ -428,6 +472,7 @@ def rollout(
     """
     dtype = _dtype(b)
     dynamics.check_model(model)
+    dynamics.check_noise(noise)
     if not isinstance(dt, jax.core.Tracer):
         check_dt(dt)
     us = jnp.asarray(us, dtype)
@@ -457,7 +502,7 @@ def rollout(
     # (experiments/bench.py belief): each of these choices gained 20 % or more.
     # Pieces enter as P separate (N,) arrays (contiguous per piece once batched), restacked
     # in the body.
-    trig = dynamics._trig(pieces, dt, model)  # fields (N, P)
+    trig = dynamics._trig(pieces, dt, model, noise)  # fields (N, P)
     if plain:
         xs = trig._replace(tau=None)
     else:

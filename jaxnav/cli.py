@@ -115,7 +115,9 @@ def demo(args) -> None:
         plotting.plot_decision(ax, s, s.start, first)
         plotting.plot_episode(ax, episode, label="executed", color="tab:blue")
         outcome = OUTCOME_NAMES[int(episode.metrics.outcome)]
-        ax.set_title(f"{name}, σ = {sigma:g}: {outcome}")
+        ax.set_title(
+            f"{name}, σ = {sigma:g}: {outcome}; first decision's risk ≤ {float(first.risk):.2g}"
+        )
         ax.legend(loc="lower right", fontsize=7)
     args.out.mkdir(parents=True, exist_ok=True)
     save_figure(fig, args.out / "demo.png")

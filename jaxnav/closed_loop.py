@@ -6,8 +6,9 @@ own name so that ``jaxnav.simulate`` stays the function.
 One episode: sample the true start pose from the start belief; then, until it ends,
 
 1. decide: ``d = plan(belief, scenario, config)``;
-2. execute ``d.controls[0]`` on the TRUE pose, with an actuator error ``w ~ N(0, Q)`` added
-   to every piece's twist for the whole step (exact arc motion, paper eq. 6's noise model);
+2. execute ``d.controls[0]`` on the TRUE pose, with an actuator error ``w ~ N(0, Q)`` drawn
+   once per step and entering every piece's twist by the scenario's noise model
+   (:func:`jaxnav.dynamics.noise_gains`: a braked piece stays put), exact arc motion;
 3. observe ``z = x_true + v``, ``v ~ N(0, R)`` (the paper's absolute localisation sensor);
 4. update the belief: ``update(predict(belief, d.controls[0], dt, Q), z, R)``.
 
@@ -89,6 +90,8 @@ class Episode(NamedTuple):
         statuses: (T,) decision statuses (:data:`jaxnav.planner.STATUS_NAMES`), -1 unused.
         first_arcs: (T,) first-arc duration of each decision, seconds.
         rewards: (T,) reward (13) of each decision.
+        risks: (T,) predicted collision bound of each decision over its horizon
+            (:attr:`jaxnav.planner.Decision.risk`).
         metrics: :class:`Metrics`.
     """
 
@@ -99,6 +102,7 @@ class Episode(NamedTuple):
     statuses: Int[Array, " T"]
     first_arcs: Float[Array, " T"]
     rewards: Float[Array, " T"]
+    risks: Float[Array, " T"]
     metrics: Metrics
 
 
@@ -112,14 +116,9 @@ def _clearance(poses: Float[Array, "K 3"], scenario: Scenario) -> Float[Array, "
 
 def _step_samples(x: Float[Array, 3], pieces, dt) -> Float[Array, "K 3"]:
     """True poses at ``k/K`` of the step, k = 1..K (the pieces truncated at that time)."""
-    fracs = pieces[:, 2]
-    before = jnp.cumsum(fracs) - fracs
 
     def at(s):
-        # drive the pieces up to time s·dt, then stand still (an extra zero-twist piece)
-        part = jnp.clip(s - before, 0, fracs)
-        rest = jnp.stack([jnp.zeros_like(s), jnp.zeros_like(s), 1 - jnp.sum(part)])
-        return dynamics.step(x, jnp.concatenate([pieces.at[:, 2].set(part), rest[None]]), dt)
+        return dynamics.step(x, dynamics.truncate(pieces, s), dt)
 
     levels = jnp.arange(1, COLLISION_SAMPLES + 1, dtype=x.dtype) / COLLISION_SAMPLES
     return jax.vmap(at)(levels)
@@ -164,6 +163,7 @@ def simulate_core(
         jnp.full((max_steps,), -1, jnp.int32),
         jnp.zeros((max_steps,), dtype),
         jnp.zeros((max_steps,), dtype),
+        jnp.zeros((max_steps,), dtype),
     )
     margin0 = reward_lib.obstacle_margin(b0.mean[None], b0.cov[None], params, config.ellipse)
     clearance0 = _clearance(x0[None], scenario)
@@ -191,12 +191,16 @@ def simulate_core(
         pieces = d.controls[0]
         key, kw, kv = jax.random.split(s.key, 3)
         w = chol_q @ jax.random.normal(kw, (2,), dtype)
-        noisy = pieces.at[:, :2].add(w[None, :])
+        noisy = pieces.at[:, :2].add(
+            dynamics.noise_gains(pieces, scenario.noise_model) * w[None, :]
+        )
         samples = _step_samples(s.x, noisy, dt)
         x = samples[-1]
         z = x + chol_r @ jax.random.normal(kv, (3,), dtype)
         b = belief_lib.update(
-            belief_lib.predict(s.b, pieces, dt, scenario.Q, config.model), z, scenario.R
+            belief_lib.predict(s.b, pieces, dt, scenario.Q, config.model, scenario.noise_model),
+            z,
+            scenario.R,
         )
         clearance = _clearance(samples, scenario)
         # gear changes, in the order the pieces are driven
@@ -209,7 +213,7 @@ def simulate_core(
         driven = jnp.sum(jnp.abs(pieces[:, 0]) * pieces[:, 2]) * dt
         margin = reward_lib.obstacle_margin(b.mean[None], b.cov[None], params, config.ellipse)
         t = s.t
-        xs, means, covs, us, statuses, arcs, rewards = s.history
+        xs, means, covs, us, statuses, arcs, rewards, risks = s.history
         moved = (
             xs.at[t + 1].set(x),
             means.at[t + 1].set(b.mean),
@@ -218,6 +222,7 @@ def simulate_core(
             statuses.at[t].set(status),
             arcs.at[t].set(d.first_arc),
             rewards.at[t].set(d.reward),
+            risks.at[t].set(d.risk),
         )
         # A decision that ends the episode is recorded but not executed.
         ended = (
@@ -228,6 +233,7 @@ def simulate_core(
             statuses.at[t].set(status),
             arcs.at[t].set(d.first_arc),
             rewards.at[t].set(d.reward),
+            risks.at[t].set(d.risk),
         )
         collided = clearance < 0
         outcome = jnp.where(
@@ -258,7 +264,7 @@ def simulate_core(
         )
 
     s = jax.lax.while_loop(lambda s: s.outcome == RUNNING, body, init)
-    xs, means, covs, us, statuses, arcs, rewards = s.history
+    xs, means, covs, us, statuses, arcs, rewards, risks = s.history
     # repeat the final state after the last executed step
     after = jnp.arange(max_steps + 1) > s.t
     xs = jnp.where(after[:, None], s.x, xs)
@@ -276,7 +282,7 @@ def simulate_core(
         min_margin=s.margin,
         goal_error=jnp.linalg.norm(s.x[:2] - scenario.goal[:2]),
     )
-    return Episode(xs, means, covs, us, statuses, arcs, rewards, metrics)
+    return Episode(xs, means, covs, us, statuses, arcs, rewards, risks, metrics)
 
 
 _STATIC = ("config", "max_steps", "stop_on_infeasible")

@@ -45,17 +45,24 @@ from jaxtyping import Array, ArrayLike, Float
 
 __all__ = [
     "MODELS",
+    "NOISE_MODELS",
     "arc_jacobians",
     "arc_step",
     "check_dt",
     "check_model",
+    "check_noise",
     "euler_jacobians",
     "euler_step",
     "jacobians",
+    "noise_gains",
     "step",
+    "truncate",
 ]
 
 MODELS = ("arc", "euler")
+
+NOISE_MODELS = ("additive", "proportional")
+"""How the velocity error ``w ~ N(0, Q)`` of a step enters each piece's twist (``noise_gains``)."""
 
 # |t| below which sinc(t) and sinc'(t) use their Maclaurin series. At 0.1 the dropped terms
 # are < 3e-18 (relative), and the closed forms above it lose at most ~3 eps / t² ≈ 7e-14
@@ -72,6 +79,61 @@ def check_model(model: str) -> str:
     if not isinstance(model, str) or model not in MODELS:
         raise ValueError(f"model: unknown step model {model!r}; choose one of {MODELS}")
     return model
+
+
+def check_noise(noise: str) -> str:
+    """Raise ``ValueError`` unless ``noise`` is one of ``NOISE_MODELS``; return it.
+
+    >>> check_noise("proportional")
+    'proportional'
+    """
+    if not isinstance(noise, str) or noise not in NOISE_MODELS:
+        raise ValueError(f"noise: unknown noise model {noise!r}; choose one of {NOISE_MODELS}")
+    return noise
+
+
+def noise_gains(pieces: Float[ArrayLike, "... P 3"], noise: str = "additive") -> Array:
+    """Per-piece gains ``(g_v, g_ω)`` (..., P, 2): piece i drives ``(v + g_v w_v, ω + g_ω w_ω)``.
+
+    * ``"additive"`` (the paper's eq. 6): the error is added to every piece that is commanded
+      to move, ``g = (1, 1)``; a piece with zero commanded twist is a braked vehicle, ``g = 0``.
+    * ``"proportional"``: the error is relative to the command, ``g = (|v|, |ω|)`` (``Q`` is
+      then dimensionless: ``actuator_std = [0.1, 0.1]`` means 10 % of each velocity).
+
+    In both a zero command holds the pose exactly, and at ``|v| = |ω| = 1`` they agree.
+
+    >>> import jax.numpy as jnp
+    >>> noise_gains(jnp.array([[1.0, 0.0, 0.5], [0.0, 0.0, 0.5]])).tolist()
+    [[1.0, 1.0], [0.0, 0.0]]
+    >>> noise_gains(jnp.array([[-2.0, 0.5, 1.0]]), "proportional").tolist()
+    [[2.0, 0.5]]
+    """
+    check_noise(noise)
+    pieces = jnp.asarray(pieces)
+    v, w = pieces[..., 0], pieces[..., 1]
+    if noise == "proportional":
+        return jnp.stack([jnp.abs(v), jnp.abs(w)], axis=-1)
+    moving = ((v != 0) | (w != 0)).astype(pieces.dtype)
+    return jnp.stack([moving, moving], axis=-1)
+
+
+def truncate(pieces: Float[ArrayLike, "P 3"], s: Float[ArrayLike, ""]) -> Array:
+    """The pieces (P, 3) driven up to fraction ``s`` of the step, then braked: (P + 1, 3).
+
+    The last row is a zero-twist piece for the rest of the step (``1 - s`` when the pieces'
+    fractions sum to 1), so stepping the result gives the pose, and with ``jaxnav.belief``
+    the belief, at time ``s · dt`` (a braked piece adds no error, :func:`noise_gains`).
+
+    >>> import jax.numpy as jnp
+    >>> truncate(jnp.array([[1.0, 0.0, 0.5], [1.0, 1.0, 0.5]]), 0.75).tolist()
+    [[1.0, 0.0, 0.5], [1.0, 1.0, 0.25], [0.0, 0.0, 0.25]]
+    """
+    pieces = jnp.asarray(pieces)
+    s = jnp.asarray(s, pieces.dtype)
+    fracs = pieces[:, 2]
+    part = jnp.clip(s - (jnp.cumsum(fracs) - fracs), 0, fracs)
+    rest = jnp.stack([jnp.zeros_like(s), jnp.zeros_like(s), 1 - jnp.sum(part)])
+    return jnp.concatenate([pieces.at[:, 2].set(part), rest[None]])
 
 
 def check_dt(dt, name: str = "dt") -> float:
@@ -129,9 +191,11 @@ class _Control(NamedTuple):
 
     A piece turns the heading by ``pre`` = (cos, sin) (arc: half its turn h = ωτ/2;
     euler: nothing, ``None``), moves ``L`` along it, then turns by ``post`` (arc: h again;
-    euler: the whole ωτ). ``k = ∂L/∂v``; for the arc ``m = ∂L/∂ω`` and the chord direction
-    turns by τ/2 per unit ω. Built by ``_control`` from ``_Trig`` with multiply-adds only,
-    so that ``belief.rollout`` can do all trigonometry before its scan.
+    euler: the whole ωτ). ``k = g_v ∂L/∂v``; for the arc ``m = g_ω ∂L/∂ω``, and the chord
+    direction turns by τ/2 per unit ω; ``tau`` is the duration times ``g_ω``. (g_v, g_ω) are
+    the noise gains of :func:`noise_gains`, so every error column of G is scaled by them;
+    ``tau`` is used for nothing else. Built by ``_control`` from ``_Trig`` with
+    multiply-adds only, so that ``belief.rollout`` can do all trigonometry before its scan.
     """
 
     pre_c: Array | None
@@ -147,20 +211,24 @@ class _Control(NamedTuple):
 
 class _Trig(NamedTuple):
     """The only trigonometry of a piece: (sin, cos) of its half-turn h = ωτ/2 (arc) or of
-    its turn ωτ (euler), with the speed v, duration τ and ``angle`` (h or ωτ)."""
+    its turn ωτ (euler), with the speed v, duration τ, ``angle`` (h or ωτ) and the noise
+    gains ``gv``, ``gw`` of :func:`noise_gains`."""
 
     v: Array
     tau: Array
     angle: Array
     sin: Array
     cos: Array
+    gv: Array
+    gw: Array
 
 
-def _trig(pieces: Array, dt: Array, model: str) -> _Trig:
+def _trig(pieces: Array, dt: Array, model: str, noise: str = "additive") -> _Trig:
     """``_Trig`` of pieces (..., P, 3) = (v, ω, fraction) for a step of ``dt``."""
     v, w, tau = pieces[..., 0], pieces[..., 1], pieces[..., 2] * dt
     angle = w * tau if model == "euler" else 0.5 * (w * tau)
-    return _Trig(v, tau, angle, jnp.sin(angle), jnp.cos(angle))
+    gains = noise_gains(pieces, noise)
+    return _Trig(v, tau, angle, jnp.sin(angle), jnp.cos(angle), gains[..., 0], gains[..., 1])
 
 
 def _control(tr: _Trig, model: str) -> _Control:
@@ -170,8 +238,10 @@ def _control(tr: _Trig, model: str) -> _Control:
         s, ds = _sinc_parts(tr.angle, tr.sin, tr.cos)
         k = tau * s  # chord length L = v τ sinc(h)
         m = 0.5 * v * tau * tau * ds
-        return _Control(tr.cos, tr.sin, tr.cos, tr.sin, v * k, k, m, tau, 2.0 * tr.angle)
-    return _Control(None, None, tr.cos, tr.sin, v * tau, tau, None, tau, tr.angle)
+        return _Control(
+            tr.cos, tr.sin, tr.cos, tr.sin, v * k, tr.gv * k, tr.gw * m, tr.gw * tau, 2 * tr.angle
+        )
+    return _Control(None, None, tr.cos, tr.sin, v * tau, tr.gv * tau, None, tr.gw * tau, tr.angle)
 
 
 class _Terms(NamedTuple):
@@ -193,6 +263,69 @@ class _Terms(NamedTuple):
     sin: Array
 
 
+class _Carry(NamedTuple):
+    """Running sums of ``_advance`` after some pieces (see there); floats start at 0.0."""
+
+    c: Array
+    sn: Array
+    DX: Array | float = 0.0
+    DY: Array | float = 0.0
+    turn: Array | float = 0.0
+    g00: Array | float = 0.0
+    g10: Array | float = 0.0
+    g01: Array | float = 0.0
+    g11: Array | float = 0.0
+    T: Array | float = 0.0
+    tX: Array | float = 0.0
+    tY: Array | float = 0.0
+
+
+def _chain(a: _Carry, ctl: _Control, i, downstream: bool = True) -> _Carry:
+    """``a`` after piece ``i`` of ``ctl`` (an index into its last axis, or ``...`` when the
+    fields hold one piece). ``downstream=False`` skips the Σ τ_i X_i sums (one piece)."""
+    c, sn = a.c, a.sn
+    if ctl.pre_c is None:  # euler: move along the current heading
+        ca, sa = c, sn
+    else:  # arc: along the chord, at heading θ + h
+        pc, ps = ctl.pre_c[..., i], ctl.pre_s[..., i]
+        ca, sa = c * pc - sn * ps, sn * pc + c * ps
+    L, k, tau = ctl.L[..., i], ctl.k[..., i], ctl.tau[..., i]
+    dx, dy = L * ca, L * sa
+    g01, g11 = a.g01, a.g11
+    if ctl.m is not None:
+        m = ctl.m[..., i]
+        g01 = g01 + (m * ca - 0.5 * tau * dy)
+        g11 = g11 + (m * sa + 0.5 * tau * dx)
+    qc, qs = ctl.post_c[..., i], ctl.post_s[..., i]
+    DX, DY = a.DX + dx, a.DY + dy
+    tX, tY = (a.tX + tau * DX, a.tY + tau * DY) if downstream else (a.tX, a.tY)
+    return _Carry(
+        ca * qc - sa * qs,
+        sa * qc + ca * qs,
+        DX,
+        DY,
+        a.turn + ctl.turn[..., i],
+        a.g00 + k * ca,
+        a.g10 + k * sa,
+        g01,
+        g11,
+        a.T + tau,
+        tX,
+        tY,
+    )
+
+
+def _finish(a: _Carry, downstream: bool = True) -> _Terms:
+    """``_Terms`` from the sums: the ω columns carried to the step's end (``_advance``)."""
+    g01, g11 = a.g01, a.g11
+    if downstream:  # with one piece nothing lies downstream (the sums would cancel exactly)
+        g01 = g01 - (a.T * a.DY - a.tY)
+        g11 = g11 + (a.T * a.DX - a.tX)
+    if isinstance(g01, float):  # euler, one piece: G's ω column is (0, 0, τ)
+        g01 = g11 = jnp.zeros_like(a.DX)
+    return _Terms(a.DX, a.DY, a.turn, a.g00, g01, a.g10, g11, a.T, a.c, a.sn)
+
+
 def _advance(c: Array, sn: Array, ctl: _Control) -> _Terms:
     """Chain the pieces (last axis of ``ctl``, static length) from heading (cos, sin).
 
@@ -203,31 +336,40 @@ def _advance(c: Array, sn: Array, ctl: _Control) -> _Terms:
     Sums start at Python 0.0 (weakly typed: no dtype promotion, exact).
     """
     n = ctl.tau.shape[-1]
-    DX = DY = turn = g00 = g10 = g01 = g11 = T = tX = tY = 0.0
+    a = _Carry(c, sn)
     for i in range(n):
-        if ctl.pre_c is None:  # euler: move along the current heading
-            ca, sa = c, sn
-        else:  # arc: along the chord, at heading θ + h
-            pc, ps = ctl.pre_c[..., i], ctl.pre_s[..., i]
-            ca, sa = c * pc - sn * ps, sn * pc + c * ps
-        L, k, tau = ctl.L[..., i], ctl.k[..., i], ctl.tau[..., i]
-        dx, dy = L * ca, L * sa
-        g00, g10 = g00 + k * ca, g10 + k * sa
-        if ctl.m is not None:
-            m = ctl.m[..., i]
-            g01 = g01 + (m * ca - 0.5 * tau * dy)
-            g11 = g11 + (m * sa + 0.5 * tau * dx)
-        qc, qs = ctl.post_c[..., i], ctl.post_s[..., i]
-        c, sn = ca * qc - sa * qs, sa * qc + ca * qs
-        DX, DY, turn, T = DX + dx, DY + dy, turn + ctl.turn[..., i], T + tau
-        if n > 1:
-            tX, tY = tX + tau * DX, tY + tau * DY
-    if n > 1:  # with one piece nothing lies downstream (the sums would cancel exactly)
-        g01 = g01 - (T * DY - tY)
-        g11 = g11 + (T * DX - tX)
-    if isinstance(g01, float):  # euler, one piece: G's ω column is (0, 0, τ)
-        g01 = g11 = jnp.zeros_like(DX)
-    return _Terms(DX, DY, turn, g00, g01, g10, g11, T, c, sn)
+        a = _chain(a, ctl, i, downstream=n > 1)
+    return _finish(a, downstream=n > 1)
+
+
+def _terms_at(
+    c: Array, sn: Array, pieces: Array, dt: Array, levels: Array, model: str, noise: str
+) -> _Terms:
+    """``_Terms`` of one step's pieces (P, 3) truncated at each fraction of ``levels`` (K,).
+
+    The same as ``_advance`` of ``truncate(pieces, s)`` for each ``s``, but the pieces
+    wholly before ``s`` are chained once for all levels; only the piece that ``s`` falls in
+    is evaluated per level (one sin/cos each instead of P + 1).
+    """
+    ctl = _control(_trig(pieces, dt, model, noise), model)
+    prefix = [_Carry(c, sn)]
+    for i in range(pieces.shape[0]):
+        prefix.append(_chain(prefix[-1], ctl, i))
+    fracs = pieces[:, 2]
+    ends = jnp.cumsum(fracs)
+    count = pieces.shape[0]
+    index = jnp.minimum(jnp.sum(ends[None, :] <= levels[:, None], axis=1), count - 1)
+    # select by one-hot sums (multiply-adds vectorise on CPU; gathers under vmap do not)
+    hot = (index[:, None] == jnp.arange(count)[None, :]).astype(pieces.dtype)  # (K, P)
+
+    def select(values):  # P values (scalars or floats) -> (K,)
+        return hot @ jnp.stack([jnp.zeros_like(c) + v for v in values])
+
+    part = jnp.clip(levels - select(ends - fracs), 0.0, select(fracs))
+    partial = jnp.stack([select(pieces[:, 0]), select(pieces[:, 1]), part], axis=1)
+    ctl_k = _control(_trig(partial, dt, model, noise), model)
+    before = _Carry(*(select([getattr(a, f) for a in prefix[:-1]]) for f in _Carry._fields))
+    return _finish(_chain(before, ctl_k, slice(None)))
 
 
 def _as_pieces(u: ArrayLike, dtype) -> Array:
@@ -247,9 +389,12 @@ def _state_dtype(x: Array):
     return x.dtype if jnp.issubdtype(x.dtype, jnp.floating) else jnp.result_type(float)
 
 
-def _terms(x: ArrayLike, u: ArrayLike, dt: ArrayLike, model: str) -> tuple[Array, _Terms]:
+def _terms(
+    x: ArrayLike, u: ArrayLike, dt: ArrayLike, model: str, noise: str = "additive"
+) -> tuple[Array, _Terms]:
     """Validated shapes, then (x as an array of its float dtype, the step's ``_Terms``)."""
     check_model(model)
+    check_noise(noise)
     x = jnp.asarray(x)
     dtype = _state_dtype(x)
     x = x.astype(dtype)
@@ -261,7 +406,7 @@ def _terms(x: ArrayLike, u: ArrayLike, dt: ArrayLike, model: str) -> tuple[Array
     dt = jnp.asarray(dt, dtype=dtype)
     if dt.shape != ():
         raise ValueError(f"dt: expected a scalar time step, got shape {dt.shape}")
-    ctl = _control(_trig(pieces, dt, model), model)
+    ctl = _control(_trig(pieces, dt, model, noise), model)
     return x, _advance(jnp.cos(x[2]), jnp.sin(x[2]), ctl)
 
 
@@ -315,6 +460,7 @@ def jacobians(
     u: Float[ArrayLike, "2"] | Float[ArrayLike, "P 3"],
     dt: float | Float[ArrayLike, ""],
     model: str = "arc",
+    noise: str = "additive",
 ) -> tuple[Float[Array, "3 3"], Float[Array, "3 2"]]:
     """Closed-form Jacobians ``F = ∂x⁺/∂x`` (3, 3) and ``G = ∂x⁺/∂w`` (3, 2) of ``step``.
 
@@ -325,6 +471,8 @@ def jacobians(
 
     Args:
         x, u, dt, model: as for ``step``.
+        noise: how ``w`` enters each piece (:func:`noise_gains`); G's columns of piece i
+            are scaled by its gains, so a braked piece (zero twist) adds nothing. Static.
 
     Returns:
         ``(F, G)`` in ``x``'s dtype.
@@ -340,7 +488,7 @@ def jacobians(
      [0. 2.]
      [0. 2.]]
     """
-    return _matrices(_terms(x, u, dt, model)[1])
+    return _matrices(_terms(x, u, dt, model, noise)[1])
 
 
 def arc_step(

@@ -5,7 +5,15 @@ belief mean to the goal, predicts the N-step beliefs of all of them with
 :func:`jaxnav.belief.rollout` (one vmap), scores them with the reward (13) of
 :mod:`jaxnav.reward`, and applies a selection rule:
 
-``"paper"`` (default)
+``"chance"`` (default)
+    A chance constraint on the collision probability: among candidates whose bound
+    :func:`jaxnav.risk.collision_bound` over the whole horizon (between step ends included)
+    is ≤ ``risk_budget`` and whose first step moves, the least ``progress``: the time driven
+    within the horizon plus the Reeds-Shepp time from the predicted mean at the horizon's
+    end to the goal (a cost-to-go); ties to the lower risk. When none is within budget the
+    status is ``NO_FEASIBLE`` and the decision is the least risky candidate, or standing
+    still (braked) if that is less risky still.
+``"paper"``
     Candidates with reward ≥ 0 first; among them the one whose predicted mean after N steps
     is nearest the goal position (the paper's ``whichDirection``, min norm); ties to the
     shorter total path.
@@ -19,11 +27,12 @@ belief mean to the goal, predicts the N-step beliefs of all of them with
     ``length + risk_weight / margin`` (``margin`` = :func:`jaxnav.reward.obstacle_margin`,
     > 1 outside every inflated ellipse): short paths that keep away from obstacles.
 
-When no candidate passes, the status is ``NO_FEASIBLE`` (the paper leaves this case to a
-higher-level planner) and the decision is the configured fallback: ``"stop"`` (default, zero
-velocity for the whole horizon) or ``"best"`` (the candidate of highest reward, ties by the
-paper rule). Nothing is ever NaN: the reported reward and beliefs are those of the sequence
-actually returned.
+For the reward rules, when no candidate passes, the status is ``NO_FEASIBLE`` (the paper
+leaves this case to a higher-level planner) and the decision is the configured fallback:
+``"stop"`` (default, zero velocity for the whole horizon) or ``"best"`` (the candidate of
+highest reward, ties by the paper rule). Nothing is ever NaN: the reported reward and
+beliefs are those of the sequence actually returned, and every decision reports ``risk``,
+the collision bound of its controls, so that the rules compare on one scale.
 """
 
 from __future__ import annotations
@@ -43,10 +52,11 @@ from jaxnav import candidates as cand
 from jaxnav import dynamics
 from jaxnav import reeds_shepp as rs
 from jaxnav import reward as reward_lib
+from jaxnav import risk as risk_lib
 from jaxnav.belief import Belief
 from jaxnav.scenarios import Scenario, check_scenario
 
-RULES = ("paper", "sequential", "risk")
+RULES = ("chance", "paper", "sequential", "risk")
 FALLBACKS = ("stop", "best")
 
 # Decision statuses.
@@ -55,13 +65,13 @@ REFERENCE = 0
 MODIFIED = 1
 """Another candidate (a changed first arc) was selected."""
 NO_FEASIBLE = 2
-"""No candidate has reward ≥ 0: the decision is the fallback."""
+"""No candidate is feasible (reward ≥ 0; rule "chance": risk ≤ budget): the fallback."""
 AT_GOAL = 3
 """The belief mean is already inside the goal area: the decision is to stand still."""
 STATUS_NAMES = ("reference", "modified", "no_feasible", "at_goal")
 
 # PlannerConfig's real-valued fields, by the bound they must respect.
-_POSITIVE = ("dt", "first_arc_span", "k_sigma", "refine_learning_rate")
+_POSITIVE = ("dt", "first_arc_span", "k_sigma", "risk_budget", "refine_learning_rate")
 _NONNEGATIVE = ("risk_weight", "refine_temperature", "refine_time_weight", "refine_goal_weight")
 
 
@@ -72,11 +82,18 @@ class PlannerConfig:
     Attributes:
         horizon: N, number of predicted steps (paper: 3).
         dt: T, seconds per step (paper: 1).
-        num_durations: G, first-arc durations per word and per first arc (default 1024).
+        num_durations: G, first-arc durations per word and per first arc (default 128; the
+            paper's Algorithm 1 is reproduced at 1024, ``jaxnav.sweep.VARIANTS``).
         first_arc_span: heading range of the duration grid, radians: family "words" varies
             each first arc by ±span/2 around its own, family "arc" from 0 to span.
         families: candidate families (:data:`jaxnav.candidates.FAMILIES`).
         rule: selection rule, one of :data:`RULES`.
+        risk_budget: rule ``"chance"``: the largest collision probability (the bound of
+            :func:`jaxnav.risk.collision_bound` over the horizon) a decision may take, in
+            (0, 1]. Default 0.01: measured in closed loop (README), the rate of collisions
+            per episode stays below 1 % because only the first of the N steps is executed
+            before the next decision, and the bound exceeds the true probability.
+        risk_substeps: windows per step of the collision bound (``substeps`` there).
         risk_weight: weight of the risk term of rule ``"risk"`` (world units).
         model: motion model of the prediction, ``"arc"`` (exact) or ``"euler"`` (paper).
         ellipse: reward ellipse, ``"diag"`` (paper) or ``"full"`` (Mahalanobis).
@@ -94,10 +111,12 @@ class PlannerConfig:
 
     horizon: int = 3
     dt: float = 1.0
-    num_durations: int = 1024
+    num_durations: int = 128
     first_arc_span: float = 2 * math.pi
     families: tuple[str, ...] = cand.FAMILIES
-    rule: str = "paper"
+    rule: str = "chance"
+    risk_budget: float = 0.01
+    risk_substeps: int = risk_lib.SUBSTEPS
     risk_weight: float = 1.0
     model: str = "arc"
     ellipse: str = "diag"
@@ -112,7 +131,7 @@ class PlannerConfig:
     refine_goal_weight: float = 0.1
 
     def __post_init__(self):
-        for name in ("horizon", "num_durations", "refine_steps"):
+        for name in ("horizon", "num_durations", "refine_steps", "risk_substeps"):
             value = getattr(self, name)
             if not _is_int(value) or value < 1:
                 raise ValueError(f"PlannerConfig.{name} must be an int >= 1, got {value!r}")
@@ -125,6 +144,11 @@ class PlannerConfig:
         for name in _POSITIVE + _NONNEGATIVE:
             _check_number(name, getattr(self, name), positive=name in _POSITIVE)
             object.__setattr__(self, name, float(getattr(self, name)))
+        if self.risk_budget > 1:
+            raise ValueError(
+                "PlannerConfig.risk_budget must be a probability in (0, 1], "
+                f"got {self.risk_budget!r}"
+            )
         choices = {
             "rule": RULES,
             "fallback": FALLBACKS,
@@ -160,7 +184,7 @@ def num_candidates(config: PlannerConfig) -> int:
     """Number of candidates that :func:`plan` scores per decision under ``config``.
 
     >>> num_candidates(PlannerConfig())
-    55296
+    6912
     """
     if config.rule == "sequential":
         return config.num_durations
@@ -203,10 +227,13 @@ class Decision(NamedTuple):
         first_arc: the selected first-arc duration, seconds.
         reward: reward (13) of the returned controls.
         beliefs: the N predicted beliefs of the returned controls.
-        num_feasible: number of candidates with reward ≥ 0.
+        num_feasible: number of feasible candidates (reward ≥ 0; rule "chance": moving,
+            risk ≤ budget).
         status: one of REFERENCE, MODIFIED, NO_FEASIBLE, AT_GOAL.
         reference: the Reeds-Shepp optimum from the mean (the paper's planner path).
         reference_first_arc: its first-arc duration, seconds.
+        risk: the collision bound (:func:`jaxnav.risk.collision_bound`) of the returned
+            controls over the horizon, whatever the rule.
     """
 
     controls: Float[Array, "N P 3"]
@@ -219,6 +246,7 @@ class Decision(NamedTuple):
     status: Int[Array, ""]
     reference: rs.Path
     reference_first_arc: Float[Array, ""]
+    risk: Float[Array, ""]
 
 
 def reward_params(scenario: Scenario, k_sigma) -> reward_lib.RewardParams:
@@ -234,7 +262,13 @@ def reward_params(scenario: Scenario, k_sigma) -> reward_lib.RewardParams:
 
 
 class Scores(NamedTuple):
-    """Per-candidate predictions and scores (C leading axis)."""
+    """Per-candidate predictions and scores (C leading axis).
+
+    ``distance``: predicted mean after N steps to the goal position; ``length``: the path's
+    length; ``margin``: :func:`jaxnav.reward.obstacle_margin`; ``risk``: the collision bound
+    over the horizon (0 where not computed); ``progress``: the time driven within the
+    horizon plus the Reeds-Shepp time from the horizon's end to the goal, seconds.
+    """
 
     controls: Float[Array, "C N P 3"]
     beliefs: Belief
@@ -242,28 +276,59 @@ class Scores(NamedTuple):
     distance: Float[Array, " C"]
     length: Float[Array, " C"]
     margin: Float[Array, " C"]
+    risk: Float[Array, " C"]
+    progress: Float[Array, " C"]
 
 
 def predict(b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig):
     """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` and its N predicted beliefs."""
     r = scenario.turning_radius
     us = rs.controls((steer, lengths), r, scenario.v_max, config.dt, config.horizon)
-    return us, belief_lib.rollout(b, us, config.dt, scenario.Q, config.model)
+    return us, belief_lib.rollout(b, us, config.dt, scenario.Q, config.model, scenario.noise_model)
 
 
-def score_path(b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig) -> Scores:
-    """:class:`Scores` of ONE path (no candidate axis); :func:`score` vmaps it."""
+def horizon_risk(b: Belief, us, bs: Belief, scenario: Scenario, config: PlannerConfig):
+    """The collision bound of controls ``us`` with predicted beliefs ``bs`` from ``b``."""
+    return risk_lib.collision_bound(
+        b, us, config.dt, scenario, config.model, config.risk_substeps, beliefs=bs
+    )
+
+
+def progress(length, bs: Belief, scenario: Scenario, config: PlannerConfig):
+    """Time driven within the horizon plus the Reeds-Shepp time from its end to the goal."""
+    horizon_time = config.horizon * config.dt
+    driven = jnp.minimum(length / scenario.v_max, horizon_time)
+    rest = rs.distance(bs.mean[-1], scenario.goal, scenario.turning_radius)
+    return driven + rest / scenario.v_max
+
+
+def score_path(
+    b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig, with_risk: bool = True
+) -> Scores:
+    """:class:`Scores` of ONE path (no candidate axis); :func:`score` vmaps it.
+
+    ``with_risk=False`` (static) leaves ``risk`` and ``progress`` at 0 (the reward rules
+    select without them).
+    """
     params = reward_params(scenario, config.k_sigma)
     us, bs = predict(b, steer, lengths, scenario, config)
     value = reward_lib.reward(bs.mean, bs.cov, params, config.ellipse)
     margin = reward_lib.obstacle_margin(bs.mean, bs.cov, params, config.ellipse)
     dist = jnp.linalg.norm(bs.mean[-1, :2] - scenario.goal[:2])
-    return Scores(us, bs, value, dist, jnp.sum(jnp.abs(lengths)), margin)
+    length = jnp.sum(jnp.abs(lengths))
+    if with_risk:
+        risk = horizon_risk(b, us, bs, scenario, config)
+        prog = progress(length, bs, scenario, config)
+    else:
+        risk = prog = jnp.zeros((), value.dtype)
+    return Scores(us, bs, value, dist, length, margin, risk, prog)
 
 
-def score(b: Belief, paths: rs.Path, scenario: Scenario, config: PlannerConfig) -> Scores:
+def score(
+    b: Belief, paths: rs.Path, scenario: Scenario, config: PlannerConfig, with_risk: bool = True
+) -> Scores:
     """Controls, predicted beliefs, reward and selection keys of every path in ``paths``."""
-    return jax.vmap(lambda s, ell: score_path(b, s, ell, scenario, config))(
+    return jax.vmap(lambda s, ell: score_path(b, s, ell, scenario, config, with_risk))(
         paths.steer, paths.lengths
     )
 
@@ -292,7 +357,7 @@ def _stop_controls(horizon: int, dtype) -> Float[Array, "N P 3"]:
     return us.at[:, -1, 2].set(1)
 
 
-def evaluate_core(b: Belief, scenario: Scenario, config: PlannerConfig):
+def evaluate_core(b: Belief, scenario: Scenario, config: PlannerConfig, with_risk: bool = True):
     """Candidates of ``config`` from ``b``, their :class:`Scores`, and the reference path."""
     r = scenario.turning_radius
     step = cand.grid_step(scenario.omega_max, config.num_durations, config.first_arc_span)
@@ -306,36 +371,60 @@ def evaluate_core(b: Belief, scenario: Scenario, config: PlannerConfig):
         cs, reference = cand.generate(
             b.mean, scenario.goal, r, scenario.v_max, config.num_durations, step, config.families
         )
-    return cs, score(b, cs.path, scenario, config), reference
+    return cs, score(b, cs.path, scenario, config, with_risk), reference
+
+
+def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
+    """Candidates whose first step drives somewhere (a zero first step is standing still)."""
+    return jnp.sum(jnp.abs(us[:, 0, :, 0]) * us[:, 0, :, 2], axis=-1) > 0
+
+
+def _select_chance(cs: cand.Candidates, s: Scores, stop_risk, config: PlannerConfig):
+    """Rule "chance": (index, feasible mask, any feasible, stop instead of the index)."""
+    usable = cs.valid & _moves_first(s.controls)
+    feasible = usable & (s.risk <= config.risk_budget)
+    any_feasible = jnp.any(feasible)
+    safest = _lexmin(usable, s.risk, s.progress)
+    index = jnp.where(any_feasible, _lexmin(feasible, s.progress, s.risk), safest)
+    stop = ~any_feasible & ((stop_risk <= s.risk[safest]) | ~jnp.any(usable))
+    return index, feasible, any_feasible, stop
 
 
 def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
     """:func:`plan` without input validation or jit (for use inside other traced code)."""
     dtype = b.mean.dtype
-    cs, s, reference = evaluate_core(b, scenario, config)
-    feasible = cs.valid & (s.reward >= 0)
-    if config.rule == "sequential":
-        index = _select_sequential(feasible, s, cs.offset)
-    elif config.rule == "risk":
-        risk = config.risk_weight / jnp.maximum(s.margin, jnp.finfo(dtype).tiny)
-        index = _lexmin(feasible & cs.reaches_goal, s.length + risk, s.distance)
+    chance = config.rule == "chance"
+    cs, s, reference = evaluate_core(b, scenario, config, with_risk=chance)
+    stop_us = _stop_controls(config.horizon, dtype)
+    stop_bs = belief_lib.rollout(
+        b, stop_us, config.dt, scenario.Q, config.model, scenario.noise_model
+    )
+    stop_risk = horizon_risk(b, stop_us, stop_bs, scenario, config)
+    if chance:
+        index, feasible, any_feasible, stop_fallback = _select_chance(cs, s, stop_risk, config)
     else:
-        index = _lexmin(feasible, s.distance, s.length)
-    any_feasible = feasible[index]
-    if config.rule == "risk":
-        any_feasible = jnp.any(feasible & cs.reaches_goal)
-    if config.fallback == "best":
-        best = jnp.max(jnp.where(cs.valid, s.reward, -jnp.inf))
-        fallback_index = _lexmin(cs.valid & (s.reward >= best), s.distance, s.length)
-        index = jnp.where(any_feasible, index, fallback_index)
+        feasible = cs.valid & (s.reward >= 0)
+        if config.rule == "sequential":
+            index = _select_sequential(feasible, s, cs.offset)
+        elif config.rule == "risk":
+            weight = config.risk_weight / jnp.maximum(s.margin, jnp.finfo(dtype).tiny)
+            index = _lexmin(feasible & cs.reaches_goal, s.length + weight, s.distance)
+        else:
+            index = _lexmin(feasible, s.distance, s.length)
+        any_feasible = feasible[index]
+        if config.rule == "risk":
+            any_feasible = jnp.any(feasible & cs.reaches_goal)
+        if config.fallback == "best":
+            best = jnp.max(jnp.where(cs.valid, s.reward, -jnp.inf))
+            fallback_index = _lexmin(cs.valid & (s.reward >= best), s.distance, s.length)
+            index = jnp.where(any_feasible, index, fallback_index)
+        stop_fallback = ~any_feasible & (config.fallback == "stop")
     pick = jax.tree.map(lambda a: a[index], (cs, s))
     chosen, chosen_scores = pick
-    # Stand still when already at the goal, or when nothing is feasible and the fallback is
-    # "stop"; the reported beliefs and reward are then those of standing still.
+    # Stand still when already at the goal, or when the fallback is to stop; the reported
+    # beliefs, reward and risk are then those of standing still.
     at_goal = jnp.sum((b.mean[:2] - scenario.goal[:2]) ** 2) <= scenario.goal_eps
-    stop = at_goal | (~any_feasible & (config.fallback == "stop"))
-    stop_us = _stop_controls(config.horizon, dtype)
-    stop_bs = belief_lib.rollout(b, stop_us, config.dt, scenario.Q, config.model)
+    stop = at_goal | stop_fallback
     params = reward_params(scenario, config.k_sigma)
     stop_reward = reward_lib.reward(stop_bs.mean, stop_bs.cov, params, config.ellipse)
     is_reference = (
@@ -351,6 +440,11 @@ def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
     def choose(a, b_):
         return jnp.where(stop, a, b_)
 
+    chosen_risk = chosen_scores.risk
+    if not chance:
+        chosen_risk = horizon_risk(
+            b, chosen_scores.controls, chosen_scores.beliefs, scenario, config
+        )
     decision = Decision(
         controls=choose(stop_us, chosen_scores.controls),
         path=jax.tree.map(choose, zero_path, chosen.path),
@@ -362,6 +456,7 @@ def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
         status=status.astype(jnp.int32),
         reference=reference,
         reference_first_arc=jnp.abs(reference.lengths[0]) / scenario.v_max,
+        risk=choose(stop_risk, chosen_risk),
     )
     if config.refine:
         from jaxnav import refine  # refine imports this module

@@ -224,7 +224,7 @@ def loss(
     ...     actuator_std=[0.1] * 2, sensor_std=[0.1] * 3, obstacles=[[2.01, 0.22]])
     >>> p = rs.shortest(s.start, s.goal, s.turning_radius)  # L+S+R+, reaches the goal
     >>> p = rs.Path(jnp.pad(p.steer, (0, 1)), jnp.pad(p.lengths, (0, 1)), p.word)  # 6 segments
-    >>> c = planner.PlannerConfig()
+    >>> c = planner.PlannerConfig(rule="paper")
     >>> round(float(loss(jnp.abs(p.lengths) / s.v_max, s.belief, s, p, c)), 3)
     0.123
     """
@@ -355,6 +355,8 @@ def _refine(b, scenario, path, config, base: planner.Scores):
         & (err1 <= jnp.maximum(err0, tol))
         & (loss1 < loss0)
     )
+    if config.rule == "chance":  # and it may not spend more risk than the budget allows
+        accepted = accepted & (new.risk <= jnp.maximum(base.risk, config.risk_budget))
 
     def pick(a, o):
         return jnp.where(accepted, a, o)
@@ -398,7 +400,7 @@ def refine_path(
     ...     actuator_std=[0.1] * 2, sensor_std=[0.1] * 3, obstacles=[[2.01, 0.22]])
     >>> p = rs.shortest(s.start, s.goal, s.turning_radius)  # grazes the obstacle at step 2
     >>> p = rs.Path(jnp.pad(p.steer, (0, 1)), jnp.pad(p.lengths, (0, 1)), p.word)
-    >>> c = planner.PlannerConfig()
+    >>> c = planner.PlannerConfig(rule="paper")
     >>> before = planner.score_path(s.belief, p.steer, p.lengths, s, c)
     >>> out = jax.jit(refine_path, static_argnames="config")(s.belief, s, p, c)
     >>> bool(out.accepted), round(float(before.margin), 2), round(float(out.scores.margin), 1)
@@ -451,6 +453,10 @@ def refine_decision(
             planner.reward_params(scenario, config.k_sigma),
             config.ellipse,
         ),
+        risk=decision.risk,
+        progress=planner.progress(
+            jnp.sum(jnp.abs(decision.path.lengths)), decision.beliefs, scenario, config
+        ),
     )
     out = _refine(b, scenario, decision.path, config, base)
     use = (
@@ -469,4 +475,5 @@ def refine_decision(
         reward=pick(out.scores.reward, decision.reward),
         beliefs=jax.tree.map(pick, out.scores.beliefs, decision.beliefs),
         status=pick(jnp.asarray(planner.MODIFIED, decision.status.dtype), decision.status),
+        risk=pick(out.scores.risk, decision.risk),
     )

@@ -19,6 +19,7 @@ Scenarios are stored as TOML (read with :mod:`tomllib`, written with ``tomli_w``
     omega_max = 1.0                  # rad / s; turning radius = v_max / omega_max
     radius = 0.2
     [noise]
+    model = "additive"               # or "proportional" (jaxnav.dynamics.noise_gains)
     actuator_std = [0.1, 0.1]        # or actuator_cov (2x2), on (v, omega)
     sensor_std = [0.1, 0.1, 0.1]     # or sensor_cov (3x3), on (x, y, yaw)
     [obstacles]
@@ -49,6 +50,7 @@ import tomli_w
 from jaxtyping import Array, Float
 
 from jaxnav.belief import Belief, check_covariance
+from jaxnav.dynamics import NOISE_MODELS
 
 _DATA = "data"
 
@@ -69,6 +71,9 @@ class Scenario:
         omega_max: turn rate on arcs (rad/s), > 0; turning radius = v_max / omega_max.
         Q: actuator noise covariance (2, 2) on (v, omega).
         R: sensor noise covariance (3, 3) on the observed pose.
+        noise_model: how the actuator error enters the commanded twist (static), one of
+            :data:`jaxnav.dynamics.NOISE_MODELS`: ``"additive"`` (the paper's, default)
+            or ``"proportional"``; in both a braked vehicle (zero command) holds its pose.
         name: label (static, not traced).
         bounds: (xmin, xmax, ymin, ymax) of the map for plotting (static), or None.
     """
@@ -84,6 +89,7 @@ class Scenario:
     omega_max: Float[Array, ""]
     Q: Float[Array, "2 2"]
     R: Float[Array, "3 3"]
+    noise_model: str = "additive"
     name: str = "scenario"
     bounds: tuple[float, float, float, float] | None = None
 
@@ -131,8 +137,9 @@ class Scenario:
         return dataclasses.replace(self, **fields)
 
 
-_DATA_FIELDS = [f.name for f in dataclasses.fields(Scenario) if f.name not in ("name", "bounds")]
-jax.tree_util.register_dataclass(Scenario, data_fields=_DATA_FIELDS, meta_fields=["name", "bounds"])
+_META_FIELDS = ["noise_model", "name", "bounds"]
+_DATA_FIELDS = [f.name for f in dataclasses.fields(Scenario) if f.name not in _META_FIELDS]
+jax.tree_util.register_dataclass(Scenario, data_fields=_DATA_FIELDS, meta_fields=_META_FIELDS)
 
 
 def _numeric(name: str, value) -> np.ndarray:
@@ -167,6 +174,11 @@ def _nonnegative(name: str, value) -> float:
     if not math.isfinite(value) or value < 0:
         raise ValueError(f"{name} must be finite and >= 0, got {value}")
     return value
+
+
+def _noise_model(name: str, value) -> None:
+    if not isinstance(value, str) or value not in NOISE_MODELS:
+        raise ValueError(f"{name} must be one of {NOISE_MODELS}, got {value!r}")
 
 
 def _shape_text(shape: tuple[int | None, ...]) -> str:
@@ -241,6 +253,7 @@ def make_scenario(
     actuator_cov=None,
     sensor_std=None,
     sensor_cov=None,
+    noise_model: str = "additive",
     name: str = "scenario",
     bounds=None,
     dtype=None,
@@ -271,6 +284,7 @@ def make_scenario(
             raise ValueError(f"bounds must be (xmin < xmax, ymin < ymax), got {bounds}")
     if not isinstance(name, str) or not name:
         raise ValueError(f"name must be a non-empty string, got {name!r}")
+    _noise_model("noise_model", noise_model)
     values = dict(
         start=start,
         start_cov=_covariance("start", start_std, start_cov, 3),
@@ -286,7 +300,7 @@ def make_scenario(
     )
     dtype = _dtype(dtype)
     arrays = {k: jnp.asarray(v, dtype=dtype) for k, v in values.items()}
-    return Scenario(**arrays, name=name, bounds=bounds)
+    return Scenario(**arrays, noise_model=noise_model, name=name, bounds=bounds)
 
 
 def check_scenario(scenario: Scenario) -> None:
@@ -306,6 +320,7 @@ def check_scenario(scenario: Scenario) -> None:
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    _noise_model("scenario.noise_model", scenario.noise_model)
     m = jnp.shape(scenario.obstacles)[0] if jnp.ndim(scenario.obstacles) == 2 else None
     shapes = {
         "start": (3,),
@@ -343,7 +358,7 @@ _SCHEMA = {
     "start": ("pose", "std", "cov"),
     "goal": ("pose", "eps"),
     "vehicle": ("v_max", "omega_max", "radius"),
-    "noise": ("actuator_std", "actuator_cov", "sensor_std", "sensor_cov"),
+    "noise": ("model", "actuator_std", "actuator_cov", "sensor_std", "sensor_cov"),
     "obstacles": ("points", "radii"),
     "map": ("bounds",),
 }
@@ -381,6 +396,10 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
         if "pose" not in table:
             raise ValueError(f"{source}: missing field {key}.pose (x, y, yaw)")
     try:
+        _noise_model("noise.model", noise.get("model", "additive"))
+    except ValueError as err:
+        raise ValueError(f"{source}: {err}") from None
+    try:
         return make_scenario(
             start["pose"],
             goal["pose"],
@@ -396,6 +415,7 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
             actuator_cov=noise.get("actuator_cov"),
             sensor_std=noise.get("sensor_std"),
             sensor_cov=noise.get("sensor_cov"),
+            noise_model=noise.get("model", "additive"),
             name=doc.get("name", source),
             bounds=map_.get("bounds"),
         )
@@ -418,7 +438,11 @@ def to_dict(scenario: Scenario) -> dict:
             "omega_max": float(scenario.omega_max),
             "radius": float(scenario.vehicle_radius),
         },
-        "noise": {"actuator_cov": lst(scenario.Q), "sensor_cov": lst(scenario.R)},
+        "noise": {
+            "model": scenario.noise_model,
+            "actuator_cov": lst(scenario.Q),
+            "sensor_cov": lst(scenario.R),
+        },
         "obstacles": {"points": lst(scenario.obstacles), "radii": lst(scenario.obstacle_radii)},
     }
     if scenario.bounds is not None:

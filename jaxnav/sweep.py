@@ -65,10 +65,10 @@ METRIC_COLUMNS = Metrics._fields
 COLUMNS = KEY_COLUMNS + METRIC_COLUMNS
 
 VARIANTS: dict[str, PlannerConfig] = {
-    "algorithm1": PlannerConfig(rule="sequential"),
-    "mahalanobis": PlannerConfig(rule="sequential", ellipse="full"),
-    "refined": PlannerConfig(rule="sequential", refine=True, refine_steps=20),
-    "paper-rule": PlannerConfig(num_durations=64),
+    "algorithm1": PlannerConfig(rule="sequential", num_durations=1024),
+    "mahalanobis": PlannerConfig(rule="sequential", num_durations=1024, ellipse="full"),
+    "refined": PlannerConfig(rule="sequential", num_durations=1024, refine=True, refine_steps=20),
+    "paper-rule": PlannerConfig(rule="paper", num_durations=64),
     "risk": PlannerConfig(rule="risk", num_durations=64),
     "default": PlannerConfig(),
 }

@@ -12,22 +12,33 @@ from jaxnav import dynamics
 
 MODELS = dynamics.MODELS
 _step = jax.jit(dynamics.step, static_argnames="model")
-_jac = jax.jit(dynamics.jacobians, static_argnames="model")
+_jac = jax.jit(dynamics.jacobians, static_argnames=("model", "noise"))
 
 
-def _autodiff_jacobians(x, u, dt, model):
-    """(∂f/∂x, ∂f/∂w) of ``dynamics.step`` by forward-mode autodiff, w added to every twist."""
+def _autodiff_jacobians(x, u, dt, model, noise="additive"):
+    """(∂f/∂x, ∂f/∂w) of ``dynamics.step`` by forward-mode autodiff, w entering every twist:
+    added to each moving piece ("additive"; a piece with zero twist is braked) or scaled by
+    the piece's own |v|, |ω| ("proportional")."""
+    pieces = u
+    if u.shape == (2,):
+        pieces = jnp.concatenate([u, jnp.ones((1,), u.dtype)]).reshape(1, 3)
+    v, omega = pieces[:, 0], pieces[:, 1]
+    if noise == "additive":
+        moving = ((v != 0) | (omega != 0)).astype(x.dtype)
+        gains = jnp.stack([moving, moving], axis=1)
+    else:
+        gains = jnp.stack([jnp.abs(v), jnp.abs(omega)], axis=1)
 
     def f(x, w):
-        if u.shape == (2,):
-            return dynamics.step(x, u + w, dt, model)
-        pad = jnp.concatenate([w, jnp.zeros((1,), w.dtype)]).reshape(1, 3)
-        return dynamics.step(x, u + pad, dt, model)
+        pad = jnp.concatenate(
+            [gains * w[None, :], jnp.zeros((pieces.shape[0], 1), w.dtype)], axis=1
+        )
+        return dynamics.step(x, pieces + pad, dt, model)
 
     return jax.jacfwd(f, argnums=(0, 1))(x, jnp.zeros(2, x.dtype))
 
 
-_autodiff = jax.jit(_autodiff_jacobians, static_argnames="model")
+_autodiff = jax.jit(_autodiff_jacobians, static_argnames=("model", "noise"))
 
 
 def _pieces(rng, n):
@@ -66,18 +77,32 @@ def test_jacobians_match_autodiff_random(x, v, w, dt, model):
     assert_close(G, Ga)
 
 
+@pytest.mark.parametrize("noise", dynamics.NOISE_MODELS)
 @pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("seed", range(4))
-def test_piecewise_jacobians_match_autodiff(model, seed):
+def test_piecewise_jacobians_match_autodiff(model, seed, noise):
     rng = np.random.default_rng(seed)
     pieces = _pieces(rng, 5)
     if seed == 0:  # straight and (numerically) straight pieces
         pieces = pieces.at[1, 1].set(0.0).at[2, 1].set(1e-9)
+    if seed == 1:  # a braked piece (zero twist) between moving ones
+        pieces = pieces.at[2, :2].set(0.0)
     x = jnp.asarray(rng.normal(size=3))
-    F, G = _jac(x, pieces, 1.3, model=model)
-    Fa, Ga = _autodiff(x, pieces, 1.3, model=model)
+    F, G = _jac(x, pieces, 1.3, model=model, noise=noise)
+    Fa, Ga = _autodiff(x, pieces, 1.3, model=model, noise=noise)
     assert_close(F, Fa)
     assert_close(G, Ga)
+
+
+@pytest.mark.parametrize("noise", dynamics.NOISE_MODELS)
+@pytest.mark.parametrize("model", MODELS)
+def test_braked_step_holds_the_pose_exactly(model, noise):
+    """A zero command is a braked vehicle: G = 0, so no error can move it."""
+    x = jnp.array([1.0, -2.0, 0.7])
+    stop = jnp.array([[0.0, 0.0, 0.4], [0.0, 0.0, 0.6]])
+    F, G = _jac(x, stop, 1.0, model=model, noise=noise)
+    np.testing.assert_array_equal(np.asarray(G), 0.0)
+    np.testing.assert_array_equal(np.asarray(F), np.eye(3))
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -201,7 +226,9 @@ def test_euler_is_paper_equation_6(x, v, w, dt):
     assert_close(got, [px + dt * v * np.cos(th), py + dt * v * np.sin(th), th + dt * w])
     F, G = _jac(jnp.array(x), jnp.array([v, w]), dt, model="euler")
     assert_close(F, [[1, 0, -v * dt * np.sin(th)], [0, 1, v * dt * np.cos(th)], [0, 0, 1]])
-    assert_close(G, [[dt * np.cos(th), 0], [dt * np.sin(th), 0], [0, dt]])
+    # eq. (7)-(8)'s G for a moving command; a zero command is a braked vehicle (no error)
+    moving = float(v != 0 or w != 0)
+    assert_close(G, moving * np.array([[dt * np.cos(th), 0], [dt * np.sin(th), 0], [0, dt]]))
 
 
 @pytest.mark.parametrize("model", MODELS)

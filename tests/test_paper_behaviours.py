@@ -29,7 +29,7 @@ from jaxnav import analysis, planner, scenarios
 from jaxnav import reward as reward_lib
 from jaxnav.belief import Belief
 
-CONFIG = planner.PlannerConfig(rule="sequential")  # num_durations=1024, N=3, dt=1
+CONFIG = planner.PlannerConfig(rule="sequential", num_durations=1024)  # N=3, dt=1
 MAX_STEPS = 30  # the longest measured episode took 11 steps (fig4b)
 N_FIG4 = 200  # Monte Carlo episodes per uncertainty level of Fig. 4
 N_FIG5 = 100  # fewer for Fig. 5: its own compilation, and a near-1 rate needs fewer runs

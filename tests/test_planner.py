@@ -15,7 +15,7 @@ from jaxnav import reward as reward_lib
 from jaxnav.planner import PlannerConfig
 
 G = 32
-PAPER = PlannerConfig(num_durations=G)
+PAPER = PlannerConfig(rule="paper", num_durations=G)
 SEQUENTIAL = PlannerConfig(num_durations=G, rule="sequential")
 RISK = PlannerConfig(num_durations=G, rule="risk")
 NAMES = ("paper-fig4a", "paper-fig4b", "paper-fig5", "paper-fig2")

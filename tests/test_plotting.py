@@ -71,6 +71,7 @@ def synthetic_episode(steps=3, t=6, offset=0.0):
         statuses=np.zeros(t, int),
         first_arcs=np.zeros(t),
         rewards=np.zeros(t),
+        risks=np.zeros(t),
         metrics=metrics,
     )
 

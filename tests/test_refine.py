@@ -23,8 +23,8 @@ from jaxnav.planner import PlannerConfig
 G = 32
 PAPER = ("paper-fig4a", "paper-fig4b", "paper-fig5")
 M = max(scenarios.load(n).obstacles.shape[0] for n in PAPER)
-BASE = PlannerConfig(num_durations=G)
-REFINE = PlannerConfig(num_durations=G, refine=True)
+BASE = PlannerConfig(rule="paper", num_durations=G)
+REFINE = PlannerConfig(rule="paper", num_durations=G, refine=True)
 WRECK = dataclasses.replace(REFINE, refine_learning_rate=1e3)
 SGD = dataclasses.replace(REFINE, refine_optimizer="sgd")
 

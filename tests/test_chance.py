@@ -1,0 +1,173 @@
+"""Rule "chance" (the default): a budget on the collision bound, least progress within it.
+
+Every world here is padded to :data:`COUNT` obstacles and planned with :data:`CHANCE`, so the
+whole file shares one compiled program per rule.
+"""
+
+import dataclasses
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import padded, uniform_world
+
+import jaxnav
+from jaxnav import dynamics, planner, risk, scenarios
+from jaxnav import reeds_shepp as rs
+from jaxnav.planner import PlannerConfig
+
+COUNT = 64
+CHANCE = PlannerConfig(num_durations=16)
+PAPER = dataclasses.replace(CHANCE, rule="paper")
+SEQUENTIAL = dataclasses.replace(CHANCE, rule="sequential")
+
+
+def world(points, radii=None, sigma=0.1, **kw):
+    obstacles, radii = padded(points, radii, count=COUNT)
+    return uniform_world(obstacles, obstacle_radii=radii, sigma=sigma, vehicle_radius=0.1, **kw)
+
+
+def wall_at(x, spacing=0.1, half_height=3.0):
+    """A wall of points across the straight line from (0, 0) to (4, 0), at ``x``."""
+    ys = np.arange(-half_height, half_height + 1e-9, spacing)
+    return np.column_stack([np.full_like(ys, x), ys])
+
+
+def test_default_rule_is_chance_with_a_budget():
+    config = PlannerConfig()
+    assert config.rule == "chance" and 0 < config.risk_budget <= 0.05
+
+
+def test_chance_picks_the_least_progress_within_budget_brute_force():
+    """Recomputed outside plan: each candidate's bound (risk.collision_bound on its own
+    controls) and progress (horizon time + Reeds-Shepp time from the predicted end)."""
+    s = world([[2.0, 0.4], [1.2, -0.5], [3.0, 1.5]], goal=(4.0, 0.0, 0.0), sigma=0.15)
+    d = planner.plan(s.belief, s, CHANCE)
+    cs, sc = planner.evaluate(s.belief, s, dataclasses.replace(CHANCE, rule="paper"))
+    bound = jax.jit(jax.vmap(lambda us: risk.collision_bound(s.belief, us, 1.0, s)))(sc.controls)
+    end = sc.beliefs.mean[:, -1]
+    rest = jax.vmap(lambda p: rs.distance(p, s.goal, 1.0))(end)
+    length = jnp.sum(jnp.abs(cs.path.lengths), axis=1)
+    progress = np.asarray(jnp.minimum(length, 3.0) + rest)
+    moves = np.asarray(jnp.sum(jnp.abs(sc.controls[:, 0, :, 0]) * sc.controls[:, 0, :, 2], 1) > 0)
+    feasible = np.asarray(cs.valid) & moves & (np.asarray(bound) <= CHANCE.risk_budget)
+    assert feasible.sum() == int(d.num_feasible) > 0
+    assert int(d.status) in (planner.REFERENCE, planner.MODIFIED)
+    assert float(d.risk) <= CHANCE.risk_budget
+    best = progress[feasible].min()
+    tied = feasible & (progress <= best + 1e-9)  # equal paths from two families: lower risk
+    np.testing.assert_allclose(float(d.risk), np.asarray(bound)[tied].min(), rtol=1e-9)
+    np.testing.assert_allclose(
+        float(planner.progress(jnp.sum(jnp.abs(d.path.lengths)), d.beliefs, s, CHANCE)),
+        progress[feasible].min(),
+        rtol=1e-9,
+    )
+
+
+@pytest.mark.parametrize("config", [CHANCE, PAPER, SEQUENTIAL], ids=lambda c: c.rule)
+def test_decision_risk_is_the_bound_of_its_controls_for_every_rule(config):
+    s = world(wall_at(2.5, half_height=0.6), goal=(4.0, 0.0, 0.0), sigma=0.2)
+    d = planner.plan(s.belief, s, config)
+    again = risk.collision_bound(s.belief, d.controls, config.dt, s, beliefs=None)
+    np.testing.assert_allclose(float(d.risk), float(again), rtol=1e-9, atol=1e-15)
+
+
+def test_a_wall_crossed_between_step_ends_is_avoided_by_chance_not_by_the_paper():
+    """The wall at x = 1.5 lies between the step ends 1 and 2 of the straight path."""
+    s = world(wall_at(1.5), goal=(4.0, 0.0, 0.0), sigma=0.05)
+    paper = planner.plan(s.belief, s, PAPER)
+    chance = planner.plan(s.belief, s, CHANCE)
+    assert float(paper.reward) >= 0 and float(paper.risk) > 0.99  # the paper's rule drives in
+    assert float(chance.risk) <= CHANCE.risk_budget
+    # the chance decision's noise-free path stays clear of the wall over the whole horizon
+    x = s.start
+    for pieces in np.asarray(chance.controls):
+        xs = jax.vmap(lambda t, p=pieces, x=x: dynamics.step(x, dynamics.truncate(p, t), 1.0))(
+            jnp.linspace(0, 1, 65)
+        )
+        gaps = np.linalg.norm(np.asarray(xs)[:, None, :2] - s.obstacles[None], axis=-1)
+        assert gaps.min() > 0.1
+        x = xs[-1]
+
+
+def test_no_feasible_candidate_stops_and_reports_it():
+    """Surrounded at 0.6 m: every moving candidate exceeds the budget; standing still is the
+    least risky decision, braked for the whole horizon (controls all zero)."""
+    angles = np.linspace(0, 2 * np.pi, COUNT, endpoint=False)
+    ring = 0.6 * np.column_stack([np.cos(angles), np.sin(angles)])
+    s = world(ring, goal=(4.0, 0.0, 0.0), sigma=0.1)
+    d = planner.plan(s.belief, s, CHANCE)
+    assert int(d.status) == planner.NO_FEASIBLE and int(d.num_feasible) == 0
+    np.testing.assert_array_equal(np.asarray(d.controls[:, :, :2]), 0.0)
+    stop_risk = risk.collision_bound(s.belief, d.controls, 1.0, s)
+    np.testing.assert_allclose(float(d.risk), float(stop_risk))
+    np.testing.assert_array_equal(
+        np.asarray(d.beliefs.cov), np.broadcast_to(s.start_cov, (3, 3, 3))
+    )
+
+
+def test_a_decision_that_is_not_no_feasible_always_moves():
+    """Never a stand-still loop called MODIFIED: over random worlds, a chance decision with
+    status REFERENCE or MODIFIED drives in its first step."""
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        s = world(rng.uniform([0.5, -2.0], [4.0, 2.0], (10, 2)), goal=(4.0, 0.0, 0.0), sigma=0.2)
+        d = planner.plan(s.belief, s, CHANCE)
+        driven = float(jnp.sum(jnp.abs(d.controls[0, :, 0]) * d.controls[0, :, 2]))
+        if int(d.status) in (planner.REFERENCE, planner.MODIFIED):
+            assert driven > 0 and float(d.risk) <= CHANCE.risk_budget
+        else:
+            assert int(d.status) == planner.NO_FEASIBLE and driven == 0
+
+
+def test_a_larger_budget_never_makes_less_progress():
+    s = world(wall_at(2.0, half_height=1.0), goal=(4.0, 0.0, 0.0), sigma=0.15)
+    progress = []
+    for budget in (1e-4, 1e-3, 1e-2, 0.1):
+        d = planner.plan(s.belief, s, dataclasses.replace(CHANCE, risk_budget=budget))
+        assert float(d.risk) <= budget or int(d.status) == planner.NO_FEASIBLE
+        if int(d.status) != planner.NO_FEASIBLE:
+            length = jnp.sum(jnp.abs(d.path.lengths))
+            progress.append(float(planner.progress(length, d.beliefs, s, CHANCE)))
+    assert progress and all(b <= a + 1e-9 for a, b in itertools.pairwise(progress))
+
+
+@pytest.mark.parametrize(
+    "value", [0.0, -0.1, 1.5, float("nan"), True, "0.01"], ids=lambda v: repr(v)
+)
+def test_bad_risk_budget_is_refused_naming_the_field(value):
+    with pytest.raises(ValueError, match="risk_budget"):
+        PlannerConfig(risk_budget=value)
+
+
+def test_bad_risk_substeps_is_refused():
+    with pytest.raises(ValueError, match="risk_substeps"):
+        PlannerConfig(risk_substeps=0)
+
+
+@pytest.mark.parametrize("noise", dynamics.NOISE_MODELS)
+def test_a_braked_vehicle_holds_its_true_pose_in_closed_loop(noise):
+    """Nothing is feasible, the fallback (standing still) is executed three times: with the
+    actuator noise drawn every step, the true pose does not move at all."""
+    angles = np.linspace(0, 2 * np.pi, COUNT, endpoint=False)
+    ring = 0.6 * np.column_stack([np.cos(angles), np.sin(angles)])
+    s = dataclasses.replace(world(ring, goal=(4.0, 0.0, 0.0), sigma=0.1), noise_model=noise)
+    ep = jaxnav.simulate(jax.random.key(1), s, CHANCE, max_steps=3, stop_on_infeasible=False)
+    poses = np.asarray(ep.true_poses)
+    np.testing.assert_array_equal(poses, np.broadcast_to(poses[0], poses.shape))
+    assert not bool(ep.metrics.collision)
+
+
+def test_noise_model_round_trips_through_toml_and_bad_models_are_refused(tmp_path):
+    s = dataclasses.replace(scenarios.load("paper-fig5"), noise_model="proportional")
+    scenarios.save(s, tmp_path / "s.toml")
+    assert scenarios.load(tmp_path / "s.toml").noise_model == "proportional"
+    assert scenarios.load("paper-fig5").noise_model == "additive"  # the paper's, by default
+    text = (tmp_path / "s.toml").read_text().replace('"proportional"', '"gaussian"')
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(ValueError, match=r"noise\.model"):
+        scenarios.load(tmp_path / "bad.toml")
+    with pytest.raises(ValueError, match="noise_model"):
+        scenarios.check_scenario(dataclasses.replace(s, noise_model="gaussian"))
