@@ -7,10 +7,13 @@ of the horizon, between step ends included, for the Gaussian belief the EKF pred
 1. **Windows.** Each step is cut into ``K = substeps`` windows of ``Δ = dt / K``. At the
    midpoint of window k the belief is the exact prediction of the step truncated there
    (:func:`jaxnav.belief.predict_within`: drive up to that time, then brake). Within the window
-   the vehicle moves at most ``v̄ Δ / 2`` from that midpoint pose, with ``v̄`` the largest
-   commanded speed plus three standard deviations of the speed error; so a touch anywhere
-   in the window implies a touch at the midpoint by a disk inflated by ``v̄ Δ / 2``
-   (the 3-σ speed tail, < 0.3 % of steps, is the one approximation). A window in which the
+   the vehicle moves at most ``reach`` from that midpoint pose: the time each piece is driven
+   in either half-window times its commanded speed plus three standard deviations of its
+   speed error (at most ``v̄ Δ / 2``); so a touch anywhere in the window implies a touch at
+   the midpoint by a disk inflated by ``reach`` (the 3-σ speed tail, < 0.3 % of steps, is
+   one approximation; the EKF's Gaussian for the true, non-Gaussian pose is the other:
+   with heading standard deviations of 0.3 rad and more its banana-shaped tail can exceed
+   the bound, ``tests/test_risk.py``). A window in which the
    vehicle is braked throughout adds nothing new (the pose is that of the window before)
    and is skipped, so standing still costs the risk of the current pose once.
 2. **One Gaussian against one disk** (:func:`disk_bound`). With ``d`` the offset of the
@@ -38,6 +41,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from jaxnav import belief as belief_lib
+from jaxnav import dynamics
 from jaxnav.belief import Belief
 
 __all__ = ["SUBSTEPS", "collision_bound", "disk_bound", "window_beliefs"]
@@ -70,7 +74,13 @@ def disk_bound(
 
 
 def _inverse_parts(sxx, sxy, syy):
-    """``(syy, sxy, sxx, √det, det)``: the adjugate entries of S and its determinant."""
+    """``(syy, sxy, sxx, √det, det)``: the adjugate entries of S and its determinant.
+
+    ``S + eps² I`` in place of S (eps the dtype's, in world units²): a zero covariance then
+    acts as the point mass it is (bound 0 outside the disk, 1 inside) instead of 0/0.
+    """
+    floor = jnp.finfo(jnp.result_type(sxx, float)).eps ** 2
+    sxx, syy = sxx + floor, syy + floor
     det = jnp.maximum(sxx * syy - sxy * sxy, 0.0)
     return syy, sxy, sxx, jnp.sqrt(det), det
 
@@ -104,8 +114,8 @@ def window_beliefs(
     model: str = "arc",
     noise: str = "additive",
     substeps: int = SUBSTEPS,
-) -> tuple[Belief, Float[Array, " NK"], Float[Array, " NK"]]:
-    """Beliefs at the window midpoints, each window's motion, and its commanded speed.
+) -> tuple[Belief, Float[Array, " NK"]]:
+    """Beliefs at the window midpoints and how far the vehicle can get from them.
 
     Args:
         us: the candidate's pieces per step.
@@ -114,33 +124,36 @@ def window_beliefs(
         substeps: K, windows per step (static).
 
     Returns:
-        ``(beliefs (N K,), moving (N K,) 0/1, speed (N K,))`` in step-major order, where
-        ``moving`` says some piece with a non-zero twist overlaps the window and ``speed``
-        is the largest commanded |v| over the window's pieces.
+        ``(beliefs (N K,), reach (N K,))`` in step-major order: ``reach`` bounds the
+        distance driven between the midpoint and either end of its window, with each
+        piece's speed bounded by its commanded |v| plus three standard deviations of its
+        speed error (a braked piece: 0), so 0 for a window braked throughout.
     """
     k = substeps
     dtype = us.dtype
-    mids = (jnp.arange(k, dtype=dtype) + 0.5) / k
-    lows, highs = jnp.arange(k, dtype=dtype) / k, jnp.arange(1, k + 1, dtype=dtype) / k
+    dt = jnp.asarray(dt, dtype)
+    edges = jnp.arange(2 * k + 1, dtype=dtype) / (2 * k)  # window ends and midpoints
+    mids = edges[1::2]
+    sd_v = jnp.sqrt(jnp.asarray(Q, dtype)[0, 0])
 
     def one_step(start: Belief, pieces):
         fracs = pieces[:, 2]
         before = jnp.cumsum(fracs) - fracs
-        overlap = (
-            (before[None, :] < highs[:, None])
-            & (before[None, :] + fracs[None, :] > lows[:, None])
-            & (fracs[None, :] > 0)
-        )  # (K, P)
-        twist = (pieces[:, 0] != 0) | (pieces[:, 1] != 0)
-        moving = jnp.any(overlap & twist[None, :], axis=1).astype(dtype)
-        speed = jnp.max(jnp.where(overlap, jnp.abs(pieces[None, :, 0]), 0.0), axis=1)
-
+        gains = dynamics.noise_gains(pieces, noise)
+        speed = jnp.abs(pieces[:, 0]) + _SPEED_SIGMAS * sd_v * gains[:, 0]  # (P,)
+        # time each piece spends in each half-window, (2K, P)
+        lo, hi = edges[:-1, None], edges[1:, None]
+        inside = jnp.clip(
+            jnp.minimum(hi, (before + fracs)[None, :]) - jnp.maximum(lo, before[None, :]), 0.0
+        )
+        halves = (inside @ speed).reshape(k, 2)
+        reach = dt * jnp.max(halves, axis=1)
         within = belief_lib.predict_within(start, pieces, mids, dt, Q, model, noise)
-        return within, moving, speed
+        return within, reach
 
-    bs, moving, speed = jax.vmap(one_step)(starts, us)
+    bs, reach = jax.vmap(one_step)(starts, us)
     flat = jax.tree.map(lambda a: a.reshape(-1, *a.shape[2:]), bs)
-    return flat, moving.reshape(-1), speed.reshape(-1)
+    return flat, reach.reshape(-1)
 
 
 def collision_bound(
@@ -161,7 +174,7 @@ def collision_bound(
         scenario: the world (obstacles, radii, vehicle radius, ``Q`` and its noise model).
         model: the prediction's motion model, ``"arc"`` or ``"euler"`` (static).
         substeps: K, windows per step (static); finer windows inflate the disks less
-            (by ``v̄ dt / 2K``) but count a near pass more often.
+            (by at most ``v̄ dt / 2K``) but count a near pass more often.
         beliefs: the N predicted step-end beliefs of ``us`` if already computed
             (:func:`jaxnav.belief.rollout`), else they are computed here.
 
@@ -182,12 +195,10 @@ def collision_bound(
     if beliefs is None:
         beliefs = belief_lib.rollout(b, us, dt, Q, model, scenario.noise_model)
     starts = jax.tree.map(lambda s0, s: jnp.concatenate([s0[None], s[:-1]]), b, beliefs)
-    bs, moving, speed = window_beliefs(us, starts, dt, Q, model, scenario.noise_model, substeps)
-    gain_v = speed if scenario.noise_model == "proportional" else 1.0
-    v_bar = speed + _SPEED_SIGMAS * jnp.sqrt(Q[0, 0]) * gain_v
-    inflation = moving * v_bar * (jnp.asarray(dt, dtype) / (2 * substeps))  # (NK,)
+    bs, reach = window_beliefs(us, starts, dt, Q, model, scenario.noise_model, substeps)
     # the first window always counts (the current pose); a braked window adds nothing new
-    counts = moving.at[0].set(1.0)
+    counts = (reach > 0).astype(dtype).at[0].set(1.0)
+    inflation = reach
     cov = bs.cov
     parts = _inverse_parts(cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1])
     obs = jnp.asarray(scenario.obstacles, dtype)

@@ -1,0 +1,794 @@
+"""jaxnav.risk against an independent NumPy Monte Carlo of the true (nonlinear) system.
+
+The true system: start pose x0 ~ N(b.mean, b.cov); each step draws ONE actuator error
+w ~ N(0, Q), added to every piece's twist with the gains of the noise model; exact arc motion;
+a collision is a vehicle centre closer to an obstacle centre than the summed radii at any of
+``PER_STEP`` instants per step (t = 0 included). Everything on the reference side is NumPy
+written here, not jaxnav code.
+"""
+
+import dataclasses
+import functools
+from concurrent.futures import ThreadPoolExecutor
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav import planner, risk, scenarios
+from jaxnav.belief import Belief
+
+DT = 1.0
+M_OBS = 38  # obstacles of every world in the Monte Carlo tests (paper-fig4's count; padded)
+FAR = 1e3  # padding points lie at (FAR, -FAR): never reached
+PER_STEP = 32  # checked instants per step in the Monte Carlo
+N_MC = 5000
+BATCH = 4  # candidates per world
+CONFIG = jaxnav.PlannerConfig(num_durations=16)
+MC_FLOOR = 0.002  # ratios bound / MC are collected for MC >= this
+
+
+# ---------------------------------------------------------------------------------------
+# NumPy reference
+
+
+def np_gains(pieces, noise):
+    """Noise gains (g_v, g_ω) of pieces (..., P, 3), written from the model's definition."""
+    v, w = pieces[..., 0], pieces[..., 1]
+    if noise == "proportional":
+        return np.abs(v), np.abs(w)
+    moving = ((v != 0) | (w != 0)).astype(float)
+    return moving, moving
+
+
+def np_arc(x, y, th, v, w, tau):
+    """Exact constant-twist motion for a duration ``tau`` (all broadcasting).
+
+    ``x += v/ω (sin(θ + ωτ) − sin θ)``, ``y += v/ω (cos θ − cos(θ + ωτ))``, written with
+    sin a − sin b = 2 cos((a+b)/2) sin((a−b)/2) (and the cosine twin) so that nothing cancels
+    for small ωτ; a straight line when ωτ is (numerically) zero.
+    """
+    phi = w * tau
+    straight = np.abs(phi) < 1e-12
+    sh, ch = np.sin(0.5 * phi), np.cos(0.5 * phi)
+    chord = np.where(straight, v * tau, 2 * v * sh / np.where(straight, 1.0, w))
+    s0, c0 = np.sin(th), np.cos(th)
+    return x + chord * (c0 * ch - s0 * sh), y + chord * (s0 * ch + c0 * sh), th + phi
+
+
+def np_sqrtm(cov):
+    """A square root of a symmetric PSD matrix (eigen-decomposition: singular ones too)."""
+    lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
+    return vec * np.sqrt(np.maximum(lam, 0.0))
+
+
+def sweep_many(x0, us, w, noise, per_step=PER_STEP, dt=DT):
+    """Yield positions (X, Y), each (n, K), of the true motion: first t = 0, then per step.
+
+    Every sample has its own controls: ``us`` (n, N, P, 3), errors ``w`` (N, n, 2). Each
+    instant is reached by driving every piece for its part of the time up to it.
+    """
+    x, y, th = x0[:, 0:1], x0[:, 1:2], x0[:, 2:3]
+    yield x, y
+    n = x0.shape[0]
+    s = np.arange(1, per_step + 1) / per_step
+    gv, gw = np_gains(us, noise)  # (n, N, P)
+    for k in range(us.shape[1]):
+        pieces = us[:, k]  # (n, P, 3)
+        fracs = pieces[..., 2]
+        before = np.cumsum(fracs, axis=-1) - fracs
+        X, Y, TH = (np.broadcast_to(a, (n, per_step)) for a in (x, y, th))
+        for i in range(pieces.shape[1]):
+            v = pieces[:, i, 0:1] + gv[:, k, i : i + 1] * w[k, :, 0:1]
+            om = pieces[:, i, 1:2] + gw[:, k, i : i + 1] * w[k, :, 1:2]
+            tau = np.clip(s[None, :] - before[:, i : i + 1], 0.0, fracs[:, i : i + 1]) * dt
+            X, Y, TH = np_arc(X, Y, TH, v, om, tau)
+        yield X, Y
+        x, y, th = X[:, -1:], Y[:, -1:], TH[:, -1:]
+
+
+def sweep(x0, us, w, noise, per_step=PER_STEP, dt=DT):
+    """As :func:`sweep_many` for controls (N, P, 3) shared by all samples, faster.
+
+    Each instant is reached from the start of the piece it lies in (the pose at each piece
+    end is carried), so every instant costs one arc.
+    """
+    x, y, th = x0[:, 0], x0[:, 1], x0[:, 2]
+    yield x[:, None], y[:, None]
+    n = x0.shape[0]
+    s = np.arange(1, per_step + 1) / per_step
+    gv, gw = np_gains(us, noise)  # (N, P)
+    for k in range(us.shape[0]):
+        X, Y = np.empty((n, per_step)), np.empty((n, per_step))
+        active = np.flatnonzero(us[k, :, 2] > 0)
+        start = 0.0
+        for i in active:
+            v, om, f = us[k, i]
+            # the last moving piece takes every instant left (fractions sum to 1 ± rounding)
+            cols = (s > start) & ((s <= start + f) | (i == active[-1]))
+            vv = v + gv[k, i] * w[k, :, 0]
+            oo = om + gw[k, i] * w[k, :, 1]
+            tau = (s[cols] - start) * dt
+            X[:, cols], Y[:, cols], _ = np_arc(
+                x[:, None], y[:, None], th[:, None], vv[:, None], oo[:, None], tau[None, :]
+            )
+            x, y, th = np_arc(x, y, th, vv, oo, f * dt)
+            start += f
+        yield X, Y
+
+
+def real_obstacles(scenario):
+    """(points (M, 2), summed radii (M,)) of a scenario without its padding."""
+    obs = np.asarray(scenario.obstacles, float)
+    rho = np.asarray(scenario.obstacle_radii, float) + float(scenario.vehicle_radius)
+    keep = np.linalg.norm(obs, axis=1) < FAR / 2
+    return obs[keep], rho[keep]
+
+
+def position_jacobians(mean, us, noise, per_step=PER_STEP, h=1e-6):
+    """Yield ``(X, Y, JX, JY)`` per block of :func:`sweep`: the noise-free positions (1, K)
+    and their Jacobians (D, K) in z = (start-pose offset, each step's error), D = 3 + 2N,
+    by central differences of step ``h``."""
+    dim = 3 + 2 * us.shape[0]
+    dz = np.concatenate([np.zeros((1, dim)), h * np.eye(dim), -h * np.eye(dim)])
+    w = dz[:, 3:].reshape(-1, us.shape[0], 2).transpose(1, 0, 2)
+    for X, Y in sweep(mean + dz[:, :3], us, w, noise, per_step):
+        jx = (X[1 : dim + 1] - X[dim + 1 :]) / (2 * h)
+        jy = (Y[1 : dim + 1] - Y[dim + 1 :]) / (2 * h)
+        yield X[:1], Y[:1], jx, jy
+
+
+def linearised(x0, us, w, noise, mean, per_step=PER_STEP):
+    """Positions as :func:`sweep`, of the true motion linearised about the noise-free one.
+
+    Its Gaussian marginals at every instant are those the EKF predicts (checked in
+    ``test_reference_motion_matches_dynamics``): the bound's own model, which it must
+    dominate whatever the nonlinearity of the true system.
+    """
+    z = np.concatenate([x0 - mean, w.transpose(1, 0, 2).reshape(len(x0), -1)], axis=1)
+    for X, Y, jx, jy in position_jacobians(mean, us, noise, per_step):
+        yield X + z @ jx, Y + z @ jy
+
+
+def touched(X, Y, obs, rho):
+    """Whether each row of positions (n, K) comes closer than ``rho`` to an obstacle."""
+    hit = np.zeros(len(X), bool)
+    xlo, xhi, ylo, yhi = X.min(axis=1), X.max(axis=1), Y.min(axis=1), Y.max(axis=1)
+    for (ox, oy), r in zip(obs, rho, strict=True):
+        rows = np.flatnonzero((xlo < ox + r) & (xhi > ox - r) & (ylo < oy + r) & (yhi > oy - r))
+        if rows.size:
+            d2 = (X[rows] - ox) ** 2 + (Y[rows] - oy) ** 2
+            hit[rows] |= np.any(d2 < r * r, axis=1)
+    return hit
+
+
+def mc_collision(b, us, scenario, n=N_MC, seed=0, per_step=PER_STEP, linear=False):
+    """Monte Carlo collision probability of controls ``us`` (N, P, 3) from belief ``b``.
+
+    ``linear=True``: of the linearised system (:func:`linearised`) instead, on the same draws.
+    """
+    rng = np.random.default_rng(seed)
+    mean, cov = np.asarray(b.mean, float), np.asarray(b.cov, float)
+    us = np.asarray(us, float)
+    x0 = mean + rng.standard_normal((n, 3)) @ np_sqrtm(cov).T
+    w = rng.standard_normal((us.shape[0], n, 2)) @ np_sqrtm(np.asarray(scenario.Q, float)).T
+    obs, rho = real_obstacles(scenario)
+    hit = np.zeros(n, bool)
+    if linear:
+        positions = linearised(x0, us, w, scenario.noise_model, mean, per_step)
+    else:
+        positions = sweep(x0, us, w, scenario.noise_model, per_step)
+    for X, Y in positions:
+        hit |= touched(X, Y, obs, rho)
+    return float(hit.mean())
+
+
+def clearance(b, us, scenario):
+    """Noise-free clearance (distance − summed radii) of each candidate (C, N, P, 3)."""
+    us = np.asarray(us, float)
+    c = us.shape[0]
+    x0 = np.broadcast_to(np.asarray(b.mean, float), (c, 3))
+    w = np.zeros((us.shape[1], c, 2))
+    obs, rho = real_obstacles(scenario)
+    out = np.full(c, np.inf)
+    for X, Y in sweep_many(x0, us, w, "additive"):
+        d = np.hypot(X[:, :, None] - obs[:, 0], Y[:, :, None] - obs[:, 1]) - rho
+        out = np.minimum(out, d.min(axis=(1, 2)))
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Worlds, beliefs and candidates
+
+
+def padded(scenario, count=M_OBS):
+    """The scenario with its obstacles padded to ``count`` by far-away zero-radius points."""
+    obs = np.asarray(scenario.obstacles, float).reshape(-1, 2)
+    radii = np.asarray(scenario.obstacle_radii, float)
+    far = np.broadcast_to([FAR, -FAR], (count - len(obs), 2))
+    dtype = scenario.start.dtype
+    return dataclasses.replace(
+        scenario,
+        obstacles=jnp.asarray(np.concatenate([obs, far]), dtype),
+        obstacle_radii=jnp.asarray(np.concatenate([radii, np.zeros(len(far))]), dtype),
+    ).traced()
+
+
+def random_cov(rng, lo=0.05, hi=0.3):
+    """A random full 3×3 covariance with standard deviations in [lo, hi]."""
+    std = rng.uniform(lo, hi, 3)
+    a = rng.standard_normal((3, 3)) + 2 * np.eye(3)
+    c = a @ a.T
+    corr = c / np.sqrt(np.outer(np.diag(c), np.diag(c)))
+    return corr * np.outer(std, std)
+
+
+def random_belief(rng, scenario):
+    mean = np.asarray(scenario.start, float) + rng.normal(0, [0.2, 0.2, 0.1])
+    return Belief(jnp.asarray(mean), jnp.asarray(random_cov(rng)))
+
+
+def random_world(rng):
+    """A random point-obstacle world (make_scenario), obstacles between start and goal."""
+    start = np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
+    heading = rng.uniform(-np.pi, np.pi)
+    dist = rng.uniform(2.0, 4.0)
+    goal = np.array([dist * np.cos(heading), dist * np.sin(heading), rng.uniform(-np.pi, np.pi)])
+    m = int(rng.integers(5, M_OBS + 1))
+    t = rng.uniform(0.2, 0.9, m)
+    points = t[:, None] * goal[None, :2] + rng.normal(0, 0.8, (m, 2))
+    points = points[np.linalg.norm(points, axis=1) > 0.8]
+    return scenarios.make_scenario(
+        start,
+        goal,
+        start_std=[0.1] * 3,
+        actuator_std=rng.uniform(0.05, 0.3, 2),
+        sensor_std=[0.1] * 3,
+        obstacles=points,
+        obstacle_radii=rng.uniform(0.0, 0.3, len(points)),
+        vehicle_radius=rng.uniform(0.0, 0.3),
+        omega_max=rng.uniform(0.7, 1.5),
+    )
+
+
+def paper_worlds(rng):
+    worlds = [scenarios.load(n) for n in ("paper-fig4a", "paper-fig4b", "paper-fig5")]
+    for name in ("paper-fig4a", "paper-fig4b", "paper-fig5"):
+        worlds.append(scenarios.load(name).with_uncertainty(rng.uniform(0.05, 0.3)))
+    return worlds
+
+
+@functools.cache
+def cases():
+    """Fixed-seed cases ``(belief, padded scenario, controls (BATCH, N, P, 3))``.
+
+    Candidates are real ones from ``planner.evaluate`` (6 paper worlds, 10 random ones, each
+    from a random belief). Per world one candidate is drawn from each band of noise-free
+    clearance (distance − radii) in units of the start's largest position std, [0, 1),
+    [1, 2), [2, 3.5), and one from all valid candidates: near passes, not only hits.
+    """
+    warm = warm_up()  # the bound's programs compile meanwhile, on the other core
+    rng = np.random.default_rng(20240611)
+    worlds = paper_worlds(rng) + [random_world(rng) for _ in range(10)]
+    out = []
+    for world in worlds:
+        s = padded(world)
+        b = random_belief(rng, s)
+        cs, scores = planner.evaluate(b, s, CONFIG)
+        valid = np.flatnonzero(np.asarray(cs.valid))
+        controls = np.asarray(scores.controls)[valid]
+        sigma = np.sqrt(np.linalg.eigvalsh(np.asarray(b.cov)[:2, :2])[-1])
+        c = clearance(b, controls, s) / sigma
+        pick = []
+        for lo, hi in ((0.0, 1.0), (1.0, 2.0), (2.0, 3.5), (-np.inf, np.inf)):
+            bin_ = [i for i in np.flatnonzero((c >= lo) & (c < hi)) if i not in pick]
+            pick += [int(rng.choice(bin_))] if bin_ else []
+        rest = [i for i in rng.permutation(len(valid)) if i not in pick]
+        pick += rest[: BATCH - len(pick)]
+        out.append((b, s, controls[np.array(pick)]))
+    warm.result()
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Compiled bounds (one program per shape and noise model: N = 3, P = 7, M_OBS obstacles)
+
+
+def _bound(b, us, s):
+    return risk.collision_bound(b, us, DT, s)
+
+
+single_bound = jax.jit(_bound)
+batched_bound = jax.jit(jax.vmap(_bound, in_axes=(None, 0, None)))
+disk_bounds = jax.jit(jax.vmap(risk.disk_bound))
+
+
+def with_noise(scenario, noise):
+    return dataclasses.replace(scenario, noise_model=noise)
+
+
+@functools.cache
+def warm_up():
+    """Compile (by calling) every program of the bound these tests use, in a background
+    thread: XLA compiles on one core, so this overlaps with ``planner.evaluate``'s."""
+    s = world([[5.0, 5.0]])
+    us = np.zeros((BATCH, 3, 7, 3))
+    b32 = Belief(s.belief.mean.astype(np.float32), s.belief.cov.astype(np.float32))
+
+    def run():
+        batched_bound(s.belief, us, s).block_until_ready()
+        batched_bound(s.belief, us, with_noise(s, "proportional")).block_until_ready()
+        batched_bound(b32, jnp.asarray(us, np.float32), s.astype(np.float32)).block_until_ready()
+        single_bound(s.belief, us[0], s).block_until_ready()
+
+    return ThreadPoolExecutor(1).submit(run)
+
+
+def pieces(*steps):
+    """Controls (3, 7, 3): the given steps (lists of pieces), then braked steps."""
+    us = np.zeros((3, 7, 3))
+    us[:, 0, 2] = 1.0
+    for k, step in enumerate(steps):
+        us[k] = 0.0
+        us[k, : len(step)] = step
+    return us
+
+
+def world(points, radii=None, std=0.01, noise="additive", **kw):
+    """A make_scenario world around the origin, padded to ``M_OBS`` obstacles."""
+    s = scenarios.make_scenario(
+        [0.0, 0.0, 0.0],
+        [3.0, 0.0, 0.0],
+        start_std=[std] * 3,
+        actuator_std=[std] * 2,
+        sensor_std=[std] * 3,
+        obstacles=points,
+        obstacle_radii=radii,
+        noise_model=noise,
+        **kw,
+    )
+    return padded(s)
+
+
+@functools.cache
+def measured(noise):
+    """``(bounds, true MC, linearised MC)`` over all :func:`cases` for one noise model."""
+    bounds, jobs = [], []
+    for j, (b, s, us) in enumerate(cases()):
+        s = with_noise(s, noise)
+        bounds.extend(np.asarray(batched_bound(b, us, s)).tolist())
+        jobs += [(b, u, s, 1000 * j + i) for i, u in enumerate(us)]
+    with ThreadPoolExecutor(2) as pool:  # NumPy releases the GIL: both cores
+        mc = list(pool.map(lambda a: mc_collision(*a[:3], seed=a[3]), jobs))
+        lin = list(pool.map(lambda a: mc_collision(*a[:3], seed=a[3], linear=True), jobs))
+    return np.array(bounds), np.array(mc), np.array(lin)
+
+
+def band(p, n=N_MC):
+    """Three binomial standard deviations of a Monte Carlo estimate ``p`` from ``n`` draws."""
+    return 3 * np.sqrt(p * (1 - p) / n)
+
+
+# ---------------------------------------------------------------------------------------
+# The reference itself
+
+
+@pytest.mark.parametrize("noise", ["additive", "proportional"])
+def test_reference_motion_matches_dynamics(noise):
+    """The NumPy reference is the true system: its positions at every checked instant equal
+    ``dynamics.step`` of the truncated noisy pieces; the fast and the per-sample sweeps agree;
+    and the covariance of its linearisation is the EKF's (``belief.rollout``)."""
+    b, s, us = cases()[0]
+    u = np.asarray(us[0])
+    rng = np.random.default_rng(3)
+    x0 = np.asarray(b.mean) + rng.normal(0, 0.2, (4, 3))
+    w = rng.normal(0, 0.2, (3, 4, 2))
+    fast = list(sweep(x0, u, w, noise))
+    many = list(sweep_many(x0, u[None], w, noise))
+    for (x1, y1), (x2, y2) in zip(fast, many, strict=True):
+        np.testing.assert_allclose(x1, x2, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(y1, y2, rtol=0, atol=1e-12)
+
+    instants = np.arange(1, PER_STEP + 1) / PER_STEP
+    at = jax.jit(
+        jax.vmap(
+            lambda x, p, t: jaxnav.dynamics.step(x, jaxnav.dynamics.truncate(p, t), DT),
+            in_axes=(None, None, 0),
+        )
+    )
+    gv, gw = np_gains(u, noise)
+    for j in range(len(x0)):
+        x = x0[j]
+        for k in range(3):
+            noisy = u[k].copy()
+            noisy[:, 0] += gv[k] * w[k, j, 0]
+            noisy[:, 1] += gw[k] * w[k, j, 1]
+            poses = np.asarray(at(jnp.asarray(x), jnp.asarray(noisy), jnp.asarray(instants)))
+            np.testing.assert_allclose(fast[k + 1][0][j], poses[:, 0], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(fast[k + 1][1][j], poses[:, 1], rtol=0, atol=1e-9)
+            x = poses[-1]
+
+    # the linearisation's covariance at each step end is the EKF's
+    z_cov = np.zeros((9, 9))
+    z_cov[:3, :3] = np.asarray(b.cov)
+    for k in range(3):
+        z_cov[3 + 2 * k : 5 + 2 * k, 3 + 2 * k : 5 + 2 * k] = np.asarray(s.Q)
+    ekf = jaxnav.belief.rollout(b, jnp.asarray(u), DT, s.Q, "arc", noise)
+    blocks = list(position_jacobians(np.asarray(b.mean), u, noise))
+    for k in range(3):
+        _, _, jx, jy = blocks[k + 1]
+        jac = np.stack([jx[:, -1], jy[:, -1]])
+        np.testing.assert_allclose(jac @ z_cov @ jac.T, ekf.cov[k, :2, :2], rtol=0, atol=1e-7)
+
+
+# ---------------------------------------------------------------------------------------
+# 1, 7: the bound against the Monte Carlo on realistic cases, both noise models
+
+
+@pytest.mark.parametrize("noise", ["additive", "proportional"])
+def test_bound_dominates_monte_carlo(noise):
+    """On real planner candidates from random beliefs, the bound is ≥ the collision
+    probability of its own model (the linearised system, whose marginals are the EKF's) and
+    of the true nonlinear system, each up to a one-sided 3σ binomial band."""
+    bounds, mc, lin = measured(noise)
+    assert np.all(np.isfinite(bounds)) and np.all((bounds >= 0) & (bounds <= 1))
+    for name, ref in (("linearised", lin), ("true", mc)):
+        bad = np.flatnonzero(bounds < ref - band(ref))
+        assert bad.size == 0, [(name, int(i), bounds[i], ref[i]) for i in bad]
+    assert np.sum(mc >= MC_FLOOR) >= 30  # enough cases with something to bound
+    assert np.sum((mc >= MC_FLOOR) & (mc < 0.1)) >= 10  # ... and not only near-certain hits
+
+
+def ratio_summary(bounds, ref):
+    sel = ref >= MC_FLOOR
+    ratio = bounds[sel] / ref[sel]
+    within = bounds[sel] <= 10 * ref[sel] + 0.01
+    q50, q90 = np.quantile(ratio, [0.5, 0.9])
+    text = (
+        f"{sel.sum()} cases: bound/MC median {q50:.1f}, 90% {q90:.1f}, max {ratio.max():.1f}, "
+        f"min {ratio.min():.2f}; within 10·MC + 0.01: {within.mean():.0%}"
+    )
+    return text, within.mean()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured (risk.SUBSTEPS = 4, N_MC = 5000, seed 20240611), true system, 49 "
+    "cases with MC >= 0.002: only 78 % (additive and proportional) have bound <= "
+    "10·MC + 0.01; bound/MC median 4.4, 90th percentile 24.1 / 22.1, max 68.5 / 57.7 "
+    "(additive / proportional); the 14 cases with MC in [0.002, 0.1): median 19.7 / 19.4, "
+    "21 % within (the 35 with MC >= 0.1 pass only because the bound is clipped to 1)",
+)
+@pytest.mark.parametrize("noise", ["additive", "proportional"])
+def test_bound_is_within_ten_times_monte_carlo(noise):
+    """On realistic cases the bound is not vacuous: for ≥ 80 % of those with MC ≥ 0.002 it
+    is ≤ 10·MC + 0.01 (the ratios are printed with ``-s``)."""
+    bounds, mc, lin = measured(noise)
+    text, within = ratio_summary(bounds, mc)
+    print(f"\n[{noise}] true system, {text}")
+    print(f"[{noise}] linearised system, {ratio_summary(bounds, lin)[0]}")
+    small = (mc >= MC_FLOOR) & (mc < 0.1)
+    print(f"[{noise}] MC in [{MC_FLOOR}, 0.1): {ratio_summary(bounds[small], mc[small])[0]}")
+    assert within >= 0.8
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the bound is computed from the EKF Gaussian: with a 0.3 rad heading std and an S "
+    "curve the true collision probability is 1.5e-3 (1e6 draws: 1.46e-3 ± 4e-5; the instant "
+    "t = 3 s alone has 1.1e-3) while the bound is 1.5e-9",
+)
+def test_bound_covers_the_nonlinear_heading_tail():
+    """The bound covers the true system's heading tail. Fails today (a minimal case): a large
+    heading std bends the reachable set into a banana whose tail the EKF's Gaussian misses,
+    so no bound built from the EKF belief alone can dominate the true probability there."""
+    s = world([[-1.25, -1.75]], [0.2], vehicle_radius=0.1)
+    s = dataclasses.replace(s, Q=jnp.diag(jnp.array([0.1, 0.2]) ** 2))
+    b = Belief(jnp.zeros(3), jnp.diag(jnp.array([0.1, 0.1, 0.3]) ** 2))
+    us = pieces([(-1.0, -1.0, 1.0)], [(-1.0, 1.0, 1.0)], [(-1.0, 1.0, 1.0)])
+    bound = float(single_bound(b, us, s))
+    mc = mc_collision(b, us, s, n=20000, seed=5)
+    assert mc > 5e-4  # the reference does see the tail
+    assert bound >= mc - band(mc, 20000)
+
+
+# ---------------------------------------------------------------------------------------
+# 2: one Gaussian against one disk
+
+
+def random_disk_case(rng, kind, elongation=(-8, -3)):
+    """``(mean (2,), cov (2, 2), centre (2,), radius)`` of one of four kinds; ``elongation``:
+    the range of log10(minor std / major std) of the elongated kind."""
+    angle = rng.uniform(0, np.pi)
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    major = rng.uniform(0.05, 1.0)
+    minor = major * rng.uniform(0.2, 1.0)
+    mean = rng.normal(0, 1, 2)
+    direction = rot @ np.array([1.0, 0.0]) if rng.uniform() < 0.5 else rng.normal(0, 1, 2)
+    direction /= np.linalg.norm(direction)
+    radius = rng.uniform(0.0, 1.0) * major
+    distance = rng.uniform(0.0, 4.0) * major
+    if kind == "elongated":  # std ratio 1e-3 to 1e-8, the disk on or off the major axis
+        minor = major * 10.0 ** rng.uniform(*elongation)
+    elif kind == "tiny":  # stds 1e-6 to 1e-3, the mean within a few of them of the disk
+        major *= 10.0 ** rng.uniform(-6, -3) / major
+        minor = major * rng.uniform(0.2, 1.0)
+        radius = rng.uniform(0.05, 0.5)
+        distance = max(radius + rng.normal(0, 2) * major, 0.0)
+    elif kind == "inside":
+        radius = rng.uniform(0.05, 0.8)
+        distance = rng.uniform(0.0, 1.0) * radius
+    cov = rot @ np.diag([major**2, minor**2]) @ rot.T
+    return mean, cov, mean + distance * direction, radius
+
+
+def mc_disk(mean, cov, centre, radius, z):
+    """Monte Carlo of ``P(‖p − centre‖ ≤ radius)``, ``p ~ N(mean, cov)``, on draws ``z``."""
+    out = np.empty(len(mean))
+    for i in range(len(mean)):
+        p = mean[i] + z @ np_sqrtm(cov[i]).T
+        out[i] = np.mean(np.sum((p - centre[i]) ** 2, axis=1) <= radius[i] ** 2)
+    return out
+
+
+DISK_KINDS = ("general", "elongated", "tiny", "inside")
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_disk_bound_dominates_monte_carlo(dtype):
+    """``disk_bound`` (jit, as inside ``collision_bound``) ≥ a Monte Carlo of P(‖p − c‖ ≤ r)
+    (up to a 3σ band) over random Gaussians, very elongated, tiny and with the mean inside the
+    disk; in [0, 1], finite, of the input's dtype. The reference uses the inputs as rounded
+    to ``dtype``."""
+    rng = np.random.default_rng(11)
+    # float32 resolves a variance ratio down to ~1e-7 (its eps): elongation to 1e-3 in std
+    elongation = (-3, -2) if dtype == np.float32 else (-8, -3)
+    cases_ = [random_disk_case(rng, DISK_KINDS[i % 4], elongation) for i in range(400)]
+    mean, cov, centre, radius = (np.array([c[j] for c in cases_]).astype(dtype) for j in range(4))
+    got = disk_bounds(jnp.asarray(mean), jnp.asarray(cov), jnp.asarray(centre), jnp.asarray(radius))
+    assert got.dtype == dtype
+    got = np.asarray(got, float)
+    assert np.all(np.isfinite(got)) and np.all((got >= 0) & (got <= 1))
+    n = 20000
+    z = np.random.default_rng(12).standard_normal((n, 2))
+    ref = mc_disk(*(a.astype(float) for a in (mean, cov, centre, radius)), z)
+    bad = np.flatnonzero(got < ref - band(ref, n))
+    assert bad.size == 0, [(DISK_KINDS[i % 4], got[i], ref[i], cases_[i]) for i in bad]
+    assert np.sum(ref > 0.01) > 100 and np.sum((ref > 0) & (ref < 0.5)) > 50
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="float32 near-singular covariance (std ratio 8.6e-5): det = sxx·syy − sxy² cancels "
+    "to 0 and the bound is 0 while the true probability is 0.0140 (float64 bound 0.0165; "
+    "under jit the float32 result here is 1)",
+)
+def test_disk_bound_float32_near_singular():
+    """A float32 covariance whose variance ratio is below float32's eps: the bound must still
+    cover the probability (minimal case of a precision failure, eager evaluation)."""
+    mean = np.array([0.05724462494254112, -0.6367143392562866], np.float32)
+    cov = np.array(
+        [[0.0867445170879364, -0.09861773252487183], [-0.09861773252487183, 0.11211610585451126]],
+        np.float32,
+    )
+    centre = np.array([-0.8338527679443359, 0.3763526380062103], np.float32)
+    radius = np.float32(0.3706115186214447)
+    got = float(risk.disk_bound(*(jnp.asarray(a) for a in (mean, cov, centre, radius))))
+    n = 100000
+    z = np.random.default_rng(13).standard_normal((n, 2))
+    ref = mc_disk(*(np.asarray(a, float)[None] for a in (mean, cov, centre, radius)), z)[0]
+    assert ref > 0.01
+    assert got >= ref - band(ref, n)
+
+
+def test_disk_bound_degenerate_inputs():
+    """Point masses, singular and huge covariances, zero radii: finite, in [0, 1], exact
+    where the answer is certain, in both dtypes."""
+    cases_ = [  # (mean, cov, centre, radius, expected or None)
+        ([0.0, 0.0], [[0.0, 0.0], [0.0, 0.0]], [0.0, 0.0], 0.5, 1.0),  # a point inside
+        ([0.0, 0.0], [[1.0, 0.0], [0.0, 0.0]], [0.0, 2.0], 0.5, 0.0),  # a line missing the disk
+        ([0.0, 0.0], [[1.0, 0.0], [0.0, 0.0]], [2.0, 0.0], 0.5, None),  # a line through it
+        ([0.0, 0.0], [[1.0, 0.0], [0.0, 1.0]], [0.0, 0.0], 0.0, 0.0),  # zero radius at the mean
+        ([0.0, 0.0], [[1e6, 0.0], [0.0, 1e6]], [0.0, 0.0], 0.1, None),  # huge covariance
+        ([0.0, 0.0], [[1e-30, 0.0], [0.0, 1e-30]], [1e-3, 0.0], 0.0, 0.0),  # tiny, outside
+        ([3.0, 4.0], [[1e-30, 0.0], [0.0, 1e-30]], [3.0, 4.0], 1e-3, 1.0),  # tiny, inside
+    ]
+    for dtype in (np.float32, np.float64):
+        args = [np.array([c[j] for c in cases_], dtype) for j in range(4)]
+        got = disk_bounds(*(jnp.asarray(a) for a in args))
+        assert got.dtype == dtype
+        got = np.asarray(got, float)
+        assert np.all(np.isfinite(got)) and np.all((got >= 0) & (got <= 1)), got
+        for g, c in zip(got, cases_, strict=True):
+            if c[4] is not None:
+                assert g == c[4], (dtype, c, g)
+        assert got[2] >= 0.06  # P(|x − 2| <= 0.5) for x ~ N(0, 1) is 0.06: the bound covers it
+        assert got[4] >= 0.1**2 / (2 * 1e6)  # ≥ the probability ~ r² / 2σ²
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_disk_bound_point_mass_outside_is_zero(dtype):
+    """A point mass outside the disk has probability 0 and its bound is 0."""
+    args = [np.asarray(a, dtype) for a in ([0.0, 0.0], np.zeros((2, 2)), [1.0, 0.0], 0.5)]
+    assert float(risk.disk_bound(*(jnp.asarray(a) for a in args))) == 0.0
+
+
+# ---------------------------------------------------------------------------------------
+# 3: a wall crossed between step ends
+
+
+WALL = np.stack([np.full(M_OBS, 0.5), np.linspace(-0.925, 0.925, M_OBS)], axis=1)
+
+
+def test_wall_crossed_within_a_step_is_seen():
+    """A 1-m straight step through a dense wall at x = 0.5 (both step ends clear of it by far
+    more than the radii) gives a bound ≈ 1, as does the Monte Carlo, although the step-end
+    beliefs alone see nothing; a slow step that ends at 0.3 m has a small bound."""
+    s = world(WALL, vehicle_radius=0.1)
+    b = s.belief
+    cross = pieces([(1.0, 0.0, 1.0)])
+    assert float(single_bound(b, cross, s)) >= 0.99
+    assert mc_collision(b, cross, s, n=2000) == 1.0
+    ends = jaxnav.belief.rollout(b, jnp.asarray(cross), DT, s.Q)
+    rho = jnp.full(M_OBS, 0.1)
+    at_ends = [
+        disk_bounds(
+            jnp.broadcast_to(m[:2], (M_OBS, 2)),
+            jnp.broadcast_to(c[:2, :2], (M_OBS, 2, 2)),
+            s.obstacles,
+            rho,
+        )
+        for m, c in [(b.mean, b.cov), *zip(ends.mean, ends.cov, strict=True)]
+    ]
+    assert float(jnp.sum(jnp.stack(at_ends))) < 1e-6  # what a step-end check would report
+
+    slow = pieces([(0.3, 0.0, 1.0)])
+    assert float(single_bound(b, slow, s)) < 1e-6
+    assert mc_collision(b, slow, s, n=2000) == 0.0
+
+
+def test_abrupt_stop_before_a_wall_is_safe():
+    """Braking 0.2 m in front of a wall (10 σ of clearance) is not counted as a collision."""
+    s = world(WALL, vehicle_radius=0.1)
+    stop = pieces([(1.0, 0.0, 0.3), (0.0, 0.0, 0.7)])
+    assert mc_collision(s.belief, stop, s, n=2000) == 0.0
+    assert float(single_bound(s.belief, stop, s)) < 0.01
+
+
+# ---------------------------------------------------------------------------------------
+# 4: no obstacles, certain collision, monotonicity
+
+
+def test_no_obstacles_gives_zero():
+    """Without obstacles the bound is exactly 0, in the belief's dtype."""
+    b, _, us = cases()[0]
+    s = scenarios.make_scenario(
+        [0.0, 0.0, 0.0],
+        [3.0, 0.0, 0.0],
+        start_std=[0.3] * 3,
+        actuator_std=[0.3] * 2,
+        sensor_std=[0.1] * 3,
+    )
+    for dtype in (np.float32, np.float64):
+        bd = Belief(b.mean.astype(dtype), b.cov.astype(dtype))
+        got = risk.collision_bound(bd, jnp.asarray(us[0], dtype), DT, s.astype(dtype))
+        assert got.dtype == dtype and float(got) == 0.0
+
+
+def test_certain_collision_gives_one():
+    """The mean inside a big obstacle with a small covariance: ≥ 0.999; many obstacles whose
+    terms sum past 1: clipped to exactly 1."""
+    us = pieces([(1.0, 0.0, 1.0)], [(1.0, 0.0, 1.0)], [(1.0, 0.0, 1.0)])
+    s = world([[0.0, 0.0]], [1.0], std=0.01)
+    got = float(single_bound(s.belief, us, s))
+    assert 0.999 <= got <= 1.0
+    crowd = world(
+        np.stack([np.linspace(0, 3, M_OBS), np.full(M_OBS, 0.05)], 1), std=0.05, vehicle_radius=0.1
+    )
+    assert float(single_bound(crowd.belief, us, crowd)) == 1.0
+
+
+@jax.jit
+def window_covs(b, us, Q):
+    """Position covariances (N K, 2, 2) at the bound's window midpoints."""
+    ends = jaxnav.belief.rollout(b, us, DT, Q)
+    starts = jax.tree.map(lambda a, e: jnp.concatenate([a[None], e[:-1]]), b, ends)
+    return risk.window_beliefs(us, starts, DT, Q)[0].cov[:, :2, :2]
+
+
+def test_monotone_in_uncertainty_where_it_should_be():
+    """Scaling the start covariance and Q by c² never lowers the bound while every (window,
+    obstacle) pair is ≥ 1.5 σ away from the inflated disk; nearer than that, neither the
+    bound nor the true probability is monotone (a small disk at the mean)."""
+    # Why this regime: each pair's bound is e^{−t²/2} min(½, 1/(t√2π), ρ²/(2√det S)) with the
+    # half-plane distance t ∝ 1/c and √det S ∝ c² (covariances are linear in (P₀, Q)). The
+    # half-plane term grows with c; the density term ∝ c⁻² e^{−t₀²/2c²} grows iff t ≥ √2;
+    # the inflation grows with c too. So t ≥ 1.5 > √2 everywhere ⇒ non-decreasing in c.
+    us = pieces([(1.0, 0.0, 1.0)], [(1.0, 0.0, 1.0)], [(1.0, 0.0, 1.0)])
+    k = risk.SUBSTEPS
+    bounds, regime = [], []
+    for std in np.geomspace(0.03, 0.3, 12):
+        s = world([[1.5, 1.5]], [0.1], std=std, vehicle_radius=0.1)
+        bounds.append(float(single_bound(s.belief, us, s)))
+        sigma = np.sqrt(np.max(np.linalg.eigvalsh(np.asarray(window_covs(s.belief, us, s.Q)))))
+        inflation = (1.0 + 3 * std) * DT / (2 * k)  # v̄Δ/2 of the module doc
+        regime.append((1.5 - 0.2 - inflation) / sigma >= 1.5)
+    bounds, regime = np.array(bounds), np.array(regime)
+    inside = bounds[regime]
+    assert len(inside) >= 8 and inside[0] < 1e-20 and inside[-1] > 1e-4  # a wide range
+    assert np.all(np.diff(inside) >= 0), inside
+
+    # a braked vehicle on top of a small disk: P = 1 − exp(−ρ²/2σ²) falls as σ grows
+    braked = pieces()
+    small = []
+    for std in (0.1, 0.2, 0.4):
+        s = world([[0.0, 0.0]], [0.05], std=std)
+        truth = 1 - np.exp(-(0.05**2) / (2 * std**2))
+        small.append((float(single_bound(s.belief, braked, s)), truth))
+    small = np.array(small)
+    assert np.all(np.diff(small, axis=0) < 0) and np.all(small[:, 0] >= small[:, 1])
+
+
+# ---------------------------------------------------------------------------------------
+# 5: dtypes and vmap
+
+
+def test_float32_agrees_with_float64_and_vmap_with_a_loop():
+    """On real candidates: float32 inputs give a float32 bound within 1e-3 (relative) or
+    1e-6 (absolute) of float64's; the vmapped bound equals a Python loop over candidates."""
+    b64, b32, looped, batched = [], [], [], []
+    for b, s, us in cases()[:8]:
+        batch = batched_bound(b, us, s)
+        batched.append(np.asarray(batch))
+        looped.append([float(single_bound(b, u, s)) for u in us])
+        bf = Belief(b.mean.astype(np.float32), b.cov.astype(np.float32))
+        got = batched_bound(bf, jnp.asarray(us, np.float32), s.astype(np.float32))
+        assert got.dtype == np.float32
+        b32.append(np.asarray(got, float))
+        b64.append(np.asarray(batch))
+    b64, b32 = np.concatenate(b64), np.concatenate(b32)
+    assert np.sum((b64 > 1e-3) & (b64 < 0.9)) >= 5  # values that test the agreement
+    err = np.abs(b32 - b64)
+    assert np.all((err <= 1e-3 * b64) | (err <= 1e-6)), np.stack([b64, b32], 1)[err > 1e-6]
+    np.testing.assert_allclose(
+        np.concatenate(batched), np.concatenate(looped), rtol=1e-9, atol=1e-300
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# 6, 7: a braked vehicle counts its pose once
+
+
+@pytest.mark.parametrize("noise", ["additive", "proportional"])
+def test_braked_vehicle_counts_the_current_pose_once(noise):
+    """Zero twist over the whole horizon (in one piece per step or split in several) gives
+    exactly the bound of the current belief at one instant (``disk_bound`` summed over
+    obstacles, no inflation), not N·K times it; and it covers the Monte Carlo."""
+    rng = np.random.default_rng(17)
+    angle = rng.uniform(0, 2 * np.pi, 6)
+    points = rng.uniform(0.3, 0.7, 6)[:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
+    radii = rng.uniform(0.0, 0.2, 6)
+    s = world(points, radii, std=0.15, noise=noise, vehicle_radius=0.1)
+    b = Belief(s.belief.mean, jnp.asarray(random_cov(rng, 0.1, 0.2)))
+    rho = s.obstacle_radii + s.vehicle_radius
+    once = float(
+        jnp.sum(
+            disk_bounds(
+                jnp.broadcast_to(b.mean[:2], (M_OBS, 2)),
+                jnp.broadcast_to(b.cov[:2, :2], (M_OBS, 2, 2)),
+                s.obstacles,
+                rho,
+            )
+        )
+    )
+    assert 0.05 < once < 0.5  # not clipped, not negligible
+    split = [(0.0, 0.0, 0.25), (0.0, 0.0, 0.5), (0.0, 0.0, 0.25)]
+    braked = np.stack(
+        [pieces(), pieces(split, split, split), pieces([(0.0, 0.0, 1.0)], split), pieces(split)]
+    )
+    got = np.asarray(batched_bound(b, braked, s))  # the program of the Monte Carlo tests
+    np.testing.assert_allclose(got, once, rtol=1e-12)
+    mc = mc_collision(b, pieces(), s, n=N_MC)
+    assert mc > 0.01 and once >= mc - band(mc)
