@@ -9,9 +9,11 @@ Hypothesis profile, chosen with the environment variable ``HYPOTHESIS_PROFILE``:
   pytest tests/test_fuzz.py``); failures are kept in the local example database.
 """
 
+import gc
 import os
 
 import jax
+import pytest
 from hypothesis import settings
 
 jax.config.update("jax_enable_x64", True)
@@ -20,6 +22,16 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True, database=None)
 settings.register_profile("long", max_examples=2000, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Free each test module's compiled programs when it ends. XLA:CPU maps memory for every
+    program, and the few hundred that the suite compiles in one process pass Linux's default
+    limit of 65,530 memory maps (the compilation that crosses it aborts the process)."""
+    yield
+    jax.clear_caches()
+    gc.collect()
 
 
 def pytest_collection_finish(session):
