@@ -70,15 +70,19 @@ NOISE_MODELS = ("additive", "proportional")
 _SINC_SERIES_BELOW = 0.1
 
 
+def _check_choice(name: str, what: str, value, allowed: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{name}: unknown {what} {value!r}; choose one of {allowed}")
+    return value
+
+
 def check_model(model: str) -> str:
     """Raise ``ValueError`` unless ``model`` is one of ``MODELS``; return it.
 
     >>> check_model("arc")
     'arc'
     """
-    if not isinstance(model, str) or model not in MODELS:
-        raise ValueError(f"model: unknown step model {model!r}; choose one of {MODELS}")
-    return model
+    return _check_choice("model", "step model", model, MODELS)
 
 
 def check_noise(noise: str) -> str:
@@ -87,9 +91,7 @@ def check_noise(noise: str) -> str:
     >>> check_noise("proportional")
     'proportional'
     """
-    if not isinstance(noise, str) or noise not in NOISE_MODELS:
-        raise ValueError(f"noise: unknown noise model {noise!r}; choose one of {NOISE_MODELS}")
-    return noise
+    return _check_choice("noise", "noise model", noise, NOISE_MODELS)
 
 
 def noise_gains(pieces: Float[ArrayLike, "... P 3"], noise: str = "additive") -> Array:

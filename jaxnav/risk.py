@@ -156,6 +156,22 @@ def window_beliefs(
     return flat, reach.reshape(-1)
 
 
+def _check_shapes(b: Belief, us, substeps) -> None:
+    """Shapes and the static ``substeps``, known while tracing: a ValueError naming them."""
+    if not isinstance(b, Belief):
+        raise ValueError(f"b: expected a Belief(mean, cov), got {type(b).__name__}")
+    if jnp.shape(b.mean) != (3,) or jnp.shape(b.cov) != (3, 3):
+        raise ValueError(
+            f"b: expected mean (3,) and cov (3, 3) (vmap for batches), got "
+            f"{jnp.shape(b.mean)} and {jnp.shape(b.cov)}"
+        )
+    shape = jnp.shape(us)
+    if len(shape) != 3 or shape[0] < 1 or shape[1] < 1 or shape[2] != 3:
+        raise ValueError(f"us: expected pieces (N, P, 3) = (v, ω, fraction), got {shape}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps: expected an int >= 1, got {substeps!r}")
+
+
 def collision_bound(
     b: Belief,
     us: Float[Array, "N P 3"],
@@ -181,12 +197,17 @@ def collision_bound(
     Returns:
         A probability in [0, 1] (the dtype of ``b.mean``); 0 without obstacles.
 
+    Raises:
+        ValueError: ``b`` is no single Belief, ``us`` is not (N, P, 3), or ``substeps`` is
+            not an int >= 1 (checked while tracing, so also under jit).
+
     >>> import jax.numpy as jnp, jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig4a")
     >>> d = jaxnav.plan(s.belief, s, jaxnav.PlannerConfig(num_durations=64))
     >>> 0.0 <= float(collision_bound(s.belief, d.controls, 1.0, s)) <= 1.0
     True
     """
+    _check_shapes(b, us, substeps)
     dtype = jnp.asarray(b.mean).dtype
     us = jnp.asarray(us, dtype)
     if scenario.obstacles.shape[0] == 0:

@@ -792,3 +792,22 @@ def test_braked_vehicle_counts_the_current_pose_once(noise):
     np.testing.assert_allclose(got, once, rtol=1e-12)
     mc = mc_collision(b, pieces(), s, n=N_MC)
     assert mc > 0.01 and once >= mc - band(mc)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(us=np.zeros((3, 7))), "us"),
+        (dict(us=np.zeros((0, 7, 3))), "us"),
+        (dict(b=Belief(np.zeros(2), np.eye(2))), "b"),
+        (dict(b=(np.zeros(3), np.eye(3))), "b"),
+        (dict(substeps=0), "substeps"),
+        (dict(substeps=True), "substeps"),
+    ],
+    ids=["us-2d", "us-empty", "b-shape", "b-type", "substeps-0", "substeps-bool"],
+)
+def test_bad_input_is_a_value_error_naming_it(change, match):
+    s = world([[1.0, 0.0]], [0.1])
+    args = dict(b=s.belief, us=np.zeros((3, 7, 3)), substeps=4) | change
+    with pytest.raises(ValueError, match=match):
+        risk.collision_bound(args["b"], args["us"], 1.0, s, substeps=args["substeps"])
