@@ -188,7 +188,7 @@ def bench_plan(repeats: int = 7) -> None:
     import jax.numpy as jnp
 
     import jaxnav
-    from jaxnav import baseline, planner
+    from jaxnav import baseline, mppi, planner
 
     s = jaxnav.scenarios.load("paper-fig4b").with_uncertainty(0.2)
     print(f"scenario {s.name} at σ = 0.2: {s.obstacles.shape[0]} obstacle points")
@@ -207,7 +207,7 @@ def bench_plan(repeats: int = 7) -> None:
     rates, times = {}, {}
     for label, dtype, config in runs:
         sd = s.astype(dtype)
-        t_compile = compile_seconds(planner._plan_jit, sd.belief, sd.traced(), config)
+        t_compile = compile_seconds(planner._plan_jit, *planner._boundary(sd.belief, sd, config))
         d = jax.block_until_ready(jaxnav.plan(sd.belief, sd, config))
         t = median_seconds(lambda sd=sd, config=config: jaxnav.plan(sd.belief, sd, config), repeats)
         count = planner.num_candidates(config)
@@ -224,6 +224,23 @@ def bench_plan(repeats: int = 7) -> None:
         print(f"chance / paper decision time at G = {g}: {ratio:.2f}x (target: ≤ 2x)")
     ratio = times["default float32"] / times["paper G=1024 float32"]
     print(f"default / former default (paper, G = 1024) decision time: {ratio:.2f}x")
+    # The sampling baseline with the same cost-to-go table (built once, outside the timing).
+    s32 = s.astype(jnp.float32)
+    for rollouts in (256, 1024):
+        config = mppi.MPPIConfig(rollouts=rollouts)
+        table = mppi.resolve_table(s32, config, None, jnp.float32)
+        nominal = mppi.initial_nominal(config, jnp.float32)
+        decide = jax.jit(mppi.decide, static_argnames="config")
+
+        def once(config=config, table=table, nominal=nominal, decide=decide):
+            return decide(jax.random.key(0), s32.belief, nominal, s32.traced(), config, table)
+
+        jax.block_until_ready(once())
+        t = median_seconds(once, repeats)
+        times[f"mppi {rollouts}"] = t
+        print(f"MPPI, {rollouts} rollouts (float32): {t * 1e3:.1f} ms per decision")
+    ratio = times["default float32"] / times["mppi 1024"]
+    print(f"default / MPPI (1,024 rollouts) decision time: {ratio:.2f}x (target: ≤ 1x)")
     # The baseline scores candidates one by one until Algorithm 1 stops. Warm up its one
     # Reeds-Shepp call, then time decisions whose search is long (larger uncertainty).
     config = jaxnav.PlannerConfig(rule="sequential", num_durations=1024)
@@ -258,16 +275,17 @@ def bench_simulate(max_steps: int = 30) -> None:
     (rule ``"chance"``, 6,912 candidates per decision and their collision bounds; the rate
     is per decision, so 200 measure it), with the time 1,000 would take."""
     import jaxnav
-    from jaxnav import closed_loop
+    from jaxnav import closed_loop, planner
 
-    s = jaxnav.scenarios.load("paper-fig4a").traced()
+    s = jaxnav.scenarios.load("paper-fig4a")
     for label, config, episodes in (
         ("sequential", jaxnav.PlannerConfig(rule="sequential", num_durations=1024), 1000),
         ("default", jaxnav.PlannerConfig(), 200),
     ):
         keys = jax.random.split(jax.random.key(0), episodes)
+        table = planner.resolve_table(s, config, None, s.start.dtype)
         t_compile = compile_seconds(
-            closed_loop._simulate_many_jit, keys, s, config, max_steps, True
+            closed_loop._simulate_many_jit, keys, s.traced(), config, max_steps, True, table
         )
         t0 = time.perf_counter()
         eps = jax.block_until_ready(jaxnav.simulate_many(keys, s, config, max_steps=max_steps))
@@ -282,6 +300,52 @@ def bench_simulate(max_steps: int = 30) -> None:
 
 
 SECTIONS["simulate"] = bench_simulate
+
+
+# ---------------------------------------------------------------------------------------
+# costtogo: building the table of a 20 m x 20 m map
+
+
+def bench_costtogo(obstacles: int = 400, repeats: int = 3) -> None:
+    """Build time (compile apart) and memory of :func:`jaxnav.costtogo.build` for a 20 m ×
+    20 m map with ``obstacles`` random points (radius 0.1, vehicle radius 0.1), at the
+    default lattice (cell 0.2, 32 headings) and at twice the resolution in each direction
+    (cell 0.1, 64 headings), in float32; memory is the table's arrays and the build
+    program's peak temporaries (XLA's memory analysis)."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxnav
+    from jaxnav import costtogo as ctg
+
+    rng = np.random.default_rng(0)
+    points = rng.uniform(1.0, 19.0, (obstacles, 2))
+    keep = np.linalg.norm(points - [1.0, 1.0], axis=1) > 1.0
+    keep &= np.linalg.norm(points - [19.0, 19.0], axis=1) > 1.0
+    s = jaxnav.scenarios.make_scenario(
+        [1.0, 1.0, 0.0], [19.0, 19.0, 0.0], start_std=[0.1] * 3, actuator_std=[0.1] * 2,
+        sensor_std=[0.1] * 3, goal_eps=0.09, obstacles=points[keep],
+        obstacle_radii=np.full(int(keep.sum()), 0.1), vehicle_radius=0.1,
+        bounds=(0.0, 20.0, 0.0, 20.0), dtype=jnp.float32,
+    )  # fmt: skip
+    for lattice in (ctg.Lattice(), ctg.Lattice(cell=0.1, headings=64)):
+        t0 = time.perf_counter()
+        table = jax.block_until_ready(ctg.build(s, lattice))
+        first = time.perf_counter() - t0
+        t = median_seconds(lambda lattice=lattice: ctg.build(s, lattice).values, repeats)
+        table_mib = sum(a.nbytes for a in (table.values, table.clearance)) / 2**20
+        args, kwargs = ctg._solve_args(s, lattice)
+        memory = ctg._solve.lower(*args, **kwargs).compile().memory_analysis()
+        temp_mib = getattr(memory, "temp_size_in_bytes", 0) / 2**20
+        h, nx, ny = table.values.shape
+        print(
+            f"cell {table.cell:.2f}, {h} headings: {nx} x {ny} x {h} = {nx * ny * h:,} poses,"
+            f" {int(table.sweeps)} sweeps, build {t:.2f} s ({first:.1f} s with compile),"
+            f" table {table_mib:.1f} MiB, build temporaries {temp_mib:.0f} MiB"
+        )
+
+
+SECTIONS["costtogo"] = bench_costtogo
 
 
 # ---------------------------------------------------------------------------------------

@@ -1,11 +1,13 @@
 """jaxnav: belief-space decision making for a car-like vehicle, in JAX.
 
 The modules follow the data flow of one decision: :mod:`~jaxnav.scenarios` (the world) ->
-:mod:`~jaxnav.reeds_shepp` (time-optimal paths) -> :mod:`~jaxnav.candidates` (first-arc
+:mod:`~jaxnav.costtogo` (the map's cost-to-go, once per map) -> :mod:`~jaxnav.reeds_shepp`
+(time-optimal paths) -> :mod:`~jaxnav.candidates` (first-arc
 variants) -> :mod:`~jaxnav.belief` (EKF prediction, over :mod:`~jaxnav.dynamics`) ->
-:mod:`~jaxnav.reward` (paper eq. 13) -> :mod:`~jaxnav.planner` (selection); then the loop,
-:mod:`~jaxnav.closed_loop`, and experiments over it, :mod:`~jaxnav.sweep`. Figures live in
-:mod:`jaxnav.plotting` and the command line in :mod:`jaxnav.cli` (neither imported here).
+:mod:`~jaxnav.reward` (paper eq. 13) -> :mod:`~jaxnav.planner` (selection), or the
+sampling baseline :mod:`~jaxnav.mppi`; then the loop, :mod:`~jaxnav.closed_loop`, and
+experiments over it, :mod:`~jaxnav.sweep`. Figures live in :mod:`jaxnav.plotting` and the
+command line in :mod:`jaxnav.cli` (neither imported here).
 """
 
 from jaxnav import (
@@ -13,7 +15,9 @@ from jaxnav import (
     belief,
     candidates,
     closed_loop,
+    costtogo,
     dynamics,
+    mppi,
     planner,
     reeds_shepp,
     refine,
@@ -23,6 +27,7 @@ from jaxnav import (
 )
 from jaxnav.belief import Belief
 from jaxnav.closed_loop import Episode, Metrics, simulate, simulate_many
+from jaxnav.mppi import MPPIConfig
 from jaxnav.planner import Decision, PlannerConfig, plan
 from jaxnav.scenarios import Scenario
 
@@ -30,6 +35,7 @@ __all__ = [
     "Belief",
     "Decision",
     "Episode",
+    "MPPIConfig",
     "Metrics",
     "PlannerConfig",
     "Scenario",
@@ -37,7 +43,9 @@ __all__ = [
     "belief",
     "candidates",
     "closed_loop",
+    "costtogo",
     "dynamics",
+    "mppi",
     "plan",
     "planner",
     "reeds_shepp",

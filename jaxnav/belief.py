@@ -439,6 +439,20 @@ def update(
     return Belief(mean, 0.5 * (cov + cov.T))
 
 
+def _expected_update(P: tuple, R: Array) -> tuple[Array, ...]:
+    """Covariance entries after an update by ``z = x + v``, ``v ~ N(0, R)`` (Joseph form)."""
+    p00, p01, p02, p11, p12, p22 = P
+    M = jnp.stack(
+        [jnp.stack([p00, p01, p02]), jnp.stack([p01, p11, p12]), jnp.stack([p02, p12, p22])]
+    )
+    S = 0.5 * (M + R + (M + R).T)
+    K = cho_solve(cho_factor(S, lower=True), M).T  # P S⁻¹ (M, S symmetric)
+    IK = jnp.eye(3, dtype=M.dtype) - K
+    C = IK @ M @ IK.T + K @ R @ K.T
+    C = 0.5 * (C + C.T)
+    return C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2]
+
+
 def rollout(
     b: Belief,
     us: Float[ArrayLike, "N 2"] | Float[ArrayLike, "N P 3"],
@@ -446,8 +460,13 @@ def rollout(
     Q: Float[ArrayLike, "2 2"],
     model: str = "arc",
     noise: str = "additive",
+    R: Float[ArrayLike, "3 3"] | None = None,
 ) -> Belief:
     """N-step open-loop belief prediction (paper eq. 12): ``predict`` N times, no update.
+
+    With ``R``, each step instead ends with the *expected* update of an absolute pose
+    sensor of noise ``R`` (the measurement equal to the predicted mean, so the means are
+    those of the prediction and the covariances the EKF posteriors the vehicle will have).
 
     Args:
         b: belief at step k.
@@ -457,6 +476,8 @@ def rollout(
         Q: (2, 2) velocity-error covariance, the same each step.
         model: ``"arc"`` or ``"euler"``. Static.
         noise: :data:`jaxnav.dynamics.NOISE_MODELS`, as for :func:`predict`. Static.
+        R: (3, 3) sensor noise covariance of the expected updates; None (default): none,
+            as the paper.
 
     Returns:
         The predicted beliefs of steps k+1 … k+N, stacked: ``mean`` (N, 3), ``cov``
@@ -492,6 +513,10 @@ def rollout(
     P = _cov_entries(jnp.asarray(b.cov, dtype))
     q = _q_entries(jnp.asarray(Q, dtype))
     dt = jnp.asarray(dt, dtype)
+    if R is not None:
+        R = jnp.asarray(R, dtype)
+        if R.shape != (3, 3):
+            raise ValueError(f"R: expected shape (3, 3), got {R.shape}")
     # Performance on XLA:CPU (where each output of a loop fusion recomputes everything it
     # uses, and a while loop's body runs on one thread): all trigonometry depends on the
     # controls only and is done for every step at once, before the scan, as its inputs. The
@@ -516,6 +541,8 @@ def rollout(
             tr = jax.tree.map(lambda *a: jnp.stack(a, axis=-1), *tr)
         t = dynamics._advance(cs, sn, dynamics._control(tr, model))
         P = _cov_step(P, t, q)
+        if R is not None:
+            P = _expected_update(P, R)
         x, y = x + t.DX, y + t.DY
         return (x, y, t.cos, t.sin, P), jnp.stack([x, y, *P])
 

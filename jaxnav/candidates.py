@@ -11,6 +11,10 @@ grid is built at once, for two families of paths:
 * ``"arc"`` (family 1): a first arc of steering ∈ {left, straight, right} and gear ∈
   {forward, reverse} lasting ``j δ`` (``j = 0 … G - 1``), followed by the Reeds-Shepp optimum
   from the end of that arc to the goal: every one of these reaches the goal.
+* ``"lattice"`` (family 2): the same first arcs, followed by the cost-to-go's own greedy
+  path (:func:`jaxnav.costtogo.greedy`) over the rest of the horizon, merged into at most
+  five segments: the way round the obstacles, where every Reeds-Shepp tail crosses them.
+  It needs a :class:`jaxnav.costtogo.CostToGo` table.
 
 The grid step is ``δ = span / (ω_max G)`` seconds, so the family-0 offsets turn the heading
 by up to ``±span / 2`` and the family-1 arcs by up to ``span`` (default ``2π``: a full turn).
@@ -19,6 +23,7 @@ Paths are padded to :data:`NUM_SEGMENTS` = 6 segments so that both families stac
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -26,9 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
 
-FAMILIES = ("words", "arc")
+FAMILIES = ("words", "arc", "lattice")
 """Candidate families, by index (``Candidates.family``)."""
 
 NUM_SEGMENTS = rs.NUM_SEGMENTS + 1
@@ -63,7 +69,7 @@ class Candidates(NamedTuple):
     @property
     def reaches_goal(self) -> Bool[Array, " C"]:
         """Paths that end at the goal: all of family "arc", and each word's own duration."""
-        return self.valid & ((self.family == 1) | (self.offset == 0))
+        return self.valid & ((self.family == 1) | ((self.family == 0) & (self.offset == 0)))
 
 
 def grid_step(omega_max, num_durations: int, span: float):
@@ -186,6 +192,40 @@ def concat(*batches: Candidates) -> Candidates:
     return jax.tree.map(lambda *xs: jnp.concatenate(xs, axis=0), *batches)
 
 
+def lattice_tails(
+    steer: Int[Array, " A"],
+    lengths: Float[Array, " A"],
+    durations: Float[Array, " A"],
+    ends: Float[Array, "A 3"],
+    table: ctg.CostToGo,
+    horizon_time: float,
+    num_durations: int,
+) -> Candidates:
+    """Family "lattice": each first arc of :func:`first_arcs`, then the table's greedy path.
+
+    The greedy path from the arc's end covers the horizon (``horizon_time`` seconds, static)
+    in five moves (Reeds-Shepp's five segments), each a primitive repeated so that five
+    suffice: one move per segment, whatever the path does.
+    """
+    repeat = max(1, math.ceil(horizon_time / (rs.NUM_SEGMENTS * table.tau) - 1e-9))
+    moves, _ = jax.vmap(lambda e: ctg.greedy(table, e, rs.NUM_SEGMENTS, repeat))(ends)
+    tail_steer, tail_lengths = jax.vmap(lambda m: ctg.segments(table, m, rs.NUM_SEGMENTS, repeat))(
+        moves
+    )
+    count = steer.shape[0]
+    return Candidates(
+        path=rs.Path(
+            jnp.concatenate([steer[:, None], tail_steer], axis=1),
+            jnp.concatenate([lengths[:, None], tail_lengths.astype(lengths.dtype)], axis=1),
+            jnp.zeros(count, jnp.int32),
+        ),
+        family=jnp.full(count, 2, jnp.int32),
+        first_arc=durations,
+        offset=jnp.tile(jnp.arange(num_durations), 6),
+        valid=jnp.ones(count, bool),
+    )
+
+
 def generate(
     start: Float[Array, 3],
     goal: Float[Array, 3],
@@ -193,13 +233,16 @@ def generate(
     v_max,
     num_durations: int,
     step,
-    families: tuple[str, ...] = FAMILIES,
+    families: tuple[str, ...] = ("words", "arc"),
+    table: ctg.CostToGo | None = None,
+    horizon_time: float | None = None,
 ) -> tuple[Candidates, rs.Path]:
     """All candidates of the named families (static), and the Reeds-Shepp optimum.
 
     All 48 words are evaluated once from ``start`` (family "words" and the reference); the
     tails of family "arc" need only the optimum, :func:`jaxnav.reeds_shepp.shortest`
-    (about 4x faster per pose than all words, for 6 G poses).
+    (about 4x faster per pose than all words, for 6 G poses). Family "lattice" needs the
+    cost-to-go ``table`` and the horizon's duration ``horizon_time`` (seconds, static).
 
     Returns:
         ``(candidates, reference)``: candidates concatenated in :data:`FAMILIES` order, and
@@ -213,14 +256,17 @@ def generate(
     unknown = set(families) - set(FAMILIES)
     if unknown or not families:
         raise ValueError(f"families must be a non-empty subset of {FAMILIES}, got {families}")
+    if "lattice" in families and (table is None or horizon_time is None):
+        raise ValueError('family "lattice" needs a cost-to-go table and the horizon_time')
     here = rs.all_paths(start, goal, turning_radius)
     parts = []
     if "words" in families:
         parts.append(word_variants(*here, v_max, num_durations, step))
+    if "arc" in families or "lattice" in families:
+        arcs = first_arcs(start, turning_radius, v_max, num_durations, step)
     if "arc" in families:
-        steer, lengths, durations, ends = first_arcs(
-            start, turning_radius, v_max, num_durations, step
-        )
-        tails = jax.vmap(lambda e: rs.shortest(e, goal, turning_radius))(ends)
-        parts.append(arc_then_shortest(steer, lengths, durations, tails, num_durations))
+        tails = jax.vmap(lambda e: rs.shortest(e, goal, turning_radius))(arcs[3])
+        parts.append(arc_then_shortest(*arcs[:3], tails, num_durations))
+    if "lattice" in families:
+        parts.append(lattice_tails(*arcs, table, horizon_time, num_durations))
     return concat(*parts), shortest_of(*here)

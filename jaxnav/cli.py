@@ -24,8 +24,8 @@ import jax
 
 from jaxnav import scenarios, sweep
 
-DEMO_RUNS = (("paper-fig4a", 0.1), ("paper-fig4b", 0.2))
-"""The demo's scenarios and their uncertainty (the paper's Fig. 4a and 4b)."""
+DEMO_RUNS = (("paper-fig4a", 0.1), ("paper-fig4b", 0.2), ("wall-detour", 0.1))
+"""The demo's scenarios and their uncertainty: the paper's Fig. 4a and 4b, and a detour."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -319,15 +319,15 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _variant_help() -> dict[str, str]:
-    default = sweep.VARIANTS["default"]
     short = {}
     for name, config in sweep.VARIANTS.items():
+        default = type(config)()
         changed = [
             f"{f}={getattr(config, f)!r}"
             for f in type(config).__dataclass_fields__
             if getattr(config, f) != getattr(default, f)
         ]
-        short[name] = ", ".join(changed) or "PlannerConfig()"
+        short[name] = ", ".join(changed) or f"{type(config).__name__}()"
     return short
 
 

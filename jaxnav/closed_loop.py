@@ -5,7 +5,8 @@ own name so that ``jaxnav.simulate`` stays the function.
 
 One episode: sample the true start pose from the start belief; then, until it ends,
 
-1. decide: ``d = plan(belief, scenario, config)``;
+1. decide: ``d = plan(belief, scenario, config)`` (with an :class:`jaxnav.mppi.MPPIConfig`:
+   ``d = mppi.decide(...)``, its nominal control sequence carried from step to step);
 2. execute ``d.controls[0]`` on the TRUE pose, with an actuator error ``w ~ N(0, Q)`` drawn
    once per step and entering every piece's twist by the scenario's noise model
    (:func:`jaxnav.dynamics.noise_gains`: a braked piece stays put), exact arc motion;
@@ -31,12 +32,18 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
 from jaxnav import belief as belief_lib
-from jaxnav import dynamics
+from jaxnav import dynamics, mppi
 from jaxnav import planner as planner_lib
 from jaxnav import reward as reward_lib
 from jaxnav.belief import Belief
+from jaxnav.mppi import MPPIConfig
 from jaxnav.planner import PlannerConfig
 from jaxnav.scenarios import Scenario, check_scenario
+
+_MPPI_STREAM = 0x6D707069
+"""MPPI's perturbations use ``fold_in(kw, _MPPI_STREAM)`` of the step's actuator key ``kw``:
+counter block ``_MPPI_STREAM`` of its stream, far from the blocks the actuator draw reads
+(0 and 1), so the noise draws are those of a PlannerConfig episode and independent of it."""
 
 COLLISION_SAMPLES = 8
 """Instants per step (evenly spaced, the step's end included) at which collision is checked."""
@@ -135,17 +142,24 @@ class _State(NamedTuple):
     length: Float[Array, ""]
     clearance: Float[Array, ""]
     margin: Float[Array, ""]
+    nominal: Float[Array, "K 2"]
     history: tuple
 
 
 def simulate_core(
     key: PRNGKeyArray,
     scenario: Scenario,
-    config: PlannerConfig,
+    config: PlannerConfig | MPPIConfig,
     max_steps: int = 60,
     stop_on_infeasible: bool = True,
+    table=None,
 ) -> Episode:
-    """:func:`simulate` without validation or jit (for use in other traced code)."""
+    """:func:`simulate` without validation or jit (for use in other traced code).
+
+    ``table``: the cost-to-go of every decision (:func:`jaxnav.planner.resolve_table`;
+    for an :class:`~jaxnav.mppi.MPPIConfig`, :func:`jaxnav.mppi.resolve_table`).
+    """
+    sampling = isinstance(config, MPPIConfig)
     dtype = scenario.start.dtype
     dt = jnp.asarray(config.dt, dtype)
     chol_start = jnp.linalg.cholesky(scenario.start_cov)
@@ -179,17 +193,23 @@ def simulate_core(
         length=jnp.zeros((), dtype),
         clearance=clearance0,
         margin=margin0,
+        # MPPI's warm start; a PlannerConfig carries nothing
+        nominal=mppi.initial_nominal(config, dtype) if sampling else jnp.zeros((0, 2), dtype),
         history=history,
     )
 
     def body(s: _State) -> _State:
-        d = planner_lib.plan_core(s.b, scenario, config)
+        key, kw, kv = jax.random.split(s.key, 3)
+        if sampling:
+            k_mppi = jax.random.fold_in(kw, _MPPI_STREAM)
+            d, nominal = mppi.decide(k_mppi, s.b, s.nominal, scenario, config, table)
+        else:
+            d, nominal = planner_lib.plan_core(s.b, scenario, config, table), s.nominal
         status = d.status
         stop_here = (status == planner_lib.AT_GOAL) | (
             stop_on_infeasible & (status == planner_lib.NO_FEASIBLE)
         )
         pieces = d.controls[0]
-        key, kw, kv = jax.random.split(s.key, 3)
         w = chol_q @ jax.random.normal(kw, (2,), dtype)
         noisy = pieces.at[:, :2].add(
             dynamics.noise_gains(pieces, scenario.noise_model) * w[None, :]
@@ -260,6 +280,7 @@ def simulate_core(
             length=pick(s.length, s.length + driven),
             clearance=pick(s.clearance, jnp.minimum(s.clearance, clearance)),
             margin=pick(s.margin, jnp.minimum(s.margin, margin)),
+            nominal=pick(s.nominal, nominal),
             history=jax.tree.map(pick, ended, moved),
         )
 
@@ -290,11 +311,11 @@ _simulate_jit = jax.jit(simulate_core, static_argnames=_STATIC)
 
 
 @functools.partial(jax.jit, static_argnames=_STATIC)
-def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible):
+def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible, table):
     run = functools.partial(
         simulate_core, config=config, max_steps=max_steps, stop_on_infeasible=stop_on_infeasible
     )
-    return jax.vmap(run, in_axes=(0, None))(keys, scenario)
+    return jax.vmap(lambda k: run(k, scenario, table=table))(keys)
 
 
 def _check_keys(key, batched: bool) -> None:
@@ -315,31 +336,46 @@ def _check_keys(key, batched: bool) -> None:
 
 def _check(scenario, config, max_steps, stop_on_infeasible):
     check_scenario(scenario)
-    if not isinstance(config, PlannerConfig):
-        raise ValueError(f"config must be a PlannerConfig, got {type(config).__name__}")
+    if not isinstance(config, PlannerConfig | MPPIConfig):
+        raise ValueError(
+            f"config must be a PlannerConfig or an MPPIConfig, got {type(config).__name__}"
+        )
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be an int >= 1, got {max_steps!r}")
     if not isinstance(stop_on_infeasible, bool):
         raise ValueError(f"stop_on_infeasible must be a bool, got {stop_on_infeasible!r}")
 
 
+def _table(scenario: Scenario, config, table):
+    """The cost-to-go of the config's decisions (None where a PlannerConfig needs none)."""
+    if isinstance(config, MPPIConfig):
+        return mppi.resolve_table(scenario, config, table, scenario.start.dtype)
+    return planner_lib.resolve_table(scenario, config, table, scenario.start.dtype)
+
+
 def simulate(
     key: PRNGKeyArray,
     scenario: Scenario,
-    config: PlannerConfig | None = None,
+    config: PlannerConfig | MPPIConfig | None = None,
     *,
     max_steps: int = 60,
     stop_on_infeasible: bool = True,
+    table=None,
 ) -> Episode:
     """Run one closed-loop episode (jit-compiled once per config and step limit).
 
     Args:
         key: a PRNG key (``jax.random.key(seed)``); the same key gives the same episode.
         scenario: the world; its ``start_cov``, ``Q`` and ``R`` drive the noise.
-        config: planner settings (default ``PlannerConfig()``); ``config.dt`` is the period.
+        config: planner settings (default ``PlannerConfig()``), or an
+            :class:`~jaxnav.mppi.MPPIConfig` (the MPPI baseline decides); ``config.dt`` is
+            the period.
         max_steps: step limit (static).
         stop_on_infeasible: end the episode when no candidate is feasible (else execute
             the planner's fallback and go on).
+        table: the map's cost-to-go (:func:`jaxnav.costtogo.build`) when the config uses
+            one (an MPPIConfig always does); default: built once for the call (memoised per
+            world).
 
     Returns:
         An :class:`Episode` with histories and :class:`Metrics`.
@@ -353,18 +389,22 @@ def simulate(
     config = PlannerConfig() if config is None else config
     _check_keys(key, batched=False)
     _check(scenario, config, max_steps, stop_on_infeasible)
-    return _simulate_jit(key, scenario.traced(), config, max_steps, stop_on_infeasible)
+    table = _table(scenario, config, table)
+    return _simulate_jit(key, scenario.traced(), config, max_steps, stop_on_infeasible, table)
 
 
 def simulate_many(
     keys: PRNGKeyArray,
     scenario: Scenario,
-    config: PlannerConfig | None = None,
+    config: PlannerConfig | MPPIConfig | None = None,
     *,
     max_steps: int = 60,
     stop_on_infeasible: bool = True,
+    table=None,
 ) -> Episode:
     """:func:`simulate` vmapped over a batch of keys (Monte Carlo); leading axis = keys.
+
+    The cost-to-go ``table`` (when the config uses one) is built once for all the keys.
 
     >>> import jax, jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig5")
@@ -376,4 +416,5 @@ def simulate_many(
     config = PlannerConfig() if config is None else config
     _check_keys(keys, batched=True)
     _check(scenario, config, max_steps, stop_on_infeasible)
-    return _simulate_many_jit(keys, scenario.traced(), config, max_steps, stop_on_infeasible)
+    table = _table(scenario, config, table)
+    return _simulate_many_jit(keys, scenario.traced(), config, max_steps, stop_on_infeasible, table)

@@ -10,9 +10,10 @@ belief mean to the goal, predicts the N-step beliefs of all of them with
     :func:`jaxnav.risk.collision_bound` over the whole horizon (between step ends included)
     is ≤ ``risk_budget`` and whose first step moves, the least ``progress``: the time driven
     within the horizon plus the Reeds-Shepp time from the predicted mean at the horizon's
-    end to the goal (a cost-to-go); ties to the lower risk. When none is within budget the
-    status is ``NO_FEASIBLE`` and the decision is the least risky candidate, or standing
-    still (braked) if that is less risky still.
+    end to the goal (a cost-to-go); ties to the lower risk. When none is within budget but
+    standing still (braked) is, the status is ``WAIT`` and the decision is to stand still
+    (the next update may make a way feasible); when not even that is, ``NO_FEASIBLE`` with
+    the least risky candidate, or standing still if that is less risky still.
 ``"paper"``
     Candidates with reward ≥ 0 first; among them the one whose predicted mean after N steps
     is nearest the goal position (the paper's ``whichDirection``, min norm); ties to the
@@ -49,6 +50,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxnav import belief as belief_lib
 from jaxnav import candidates as cand
+from jaxnav import costtogo as ctg
 from jaxnav import dynamics
 from jaxnav import reeds_shepp as rs
 from jaxnav import reward as reward_lib
@@ -58,6 +60,8 @@ from jaxnav.scenarios import Scenario, check_scenario
 
 RULES = ("chance", "paper", "sequential", "risk")
 FALLBACKS = ("stop", "best")
+COSTS_TO_GO = ("lattice", "reeds-shepp")
+_DEFAULT_LATTICE = ctg.Lattice()
 
 # Decision statuses.
 REFERENCE = 0
@@ -68,7 +72,10 @@ NO_FEASIBLE = 2
 """No candidate is feasible (reward ≥ 0; rule "chance": risk ≤ budget): the fallback."""
 AT_GOAL = 3
 """The belief mean is already inside the goal area: the decision is to stand still."""
-STATUS_NAMES = ("reference", "modified", "no_feasible", "at_goal")
+WAIT = 4
+"""Rule "chance": no moving candidate is within the budget but standing still is: stand
+still (and observe) this step, decide again at the next."""
+STATUS_NAMES = ("reference", "modified", "no_feasible", "at_goal", "wait")
 
 # PlannerConfig's real-valued fields, by the bound they must respect.
 _POSITIVE = ("dt", "first_arc_span", "k_sigma", "risk_budget", "refine_learning_rate")
@@ -86,14 +93,26 @@ class PlannerConfig:
             paper's Algorithm 1 is reproduced at 1024, ``jaxnav.sweep.VARIANTS``).
         first_arc_span: heading range of the duration grid, radians: family "words" varies
             each first arc by ±span/2 around its own, family "arc" from 0 to span.
-        families: candidate families (:data:`jaxnav.candidates.FAMILIES`).
+        families: candidate families (:data:`jaxnav.candidates.FAMILIES`); default: all
+            three for rule ``"chance"``, ``("words", "arc")`` (the paper's) for the others.
         rule: selection rule, one of :data:`RULES`.
+        cost_to_go: rule ``"chance"``'s time from the horizon's end to the goal, one of
+            :data:`COSTS_TO_GO`: ``"lattice"`` (default, :mod:`jaxnav.costtogo`: round the
+            obstacles, heading- and reverse-aware) or ``"reeds-shepp"`` (obstacle-blind).
+        lattice: resolution and costs of the cost-to-go table (:class:`~jaxnav.costtogo.Lattice`).
         risk_budget: rule ``"chance"``: the largest collision probability (the bound of
             :func:`jaxnav.risk.collision_bound` over the horizon) a decision may take, in
             (0, 1]. Default 0.01: measured in closed loop (README), the rate of collisions
             per episode stays below 1 % because only the first of the N steps is executed
             before the next decision, and the bound exceeds the true probability.
         risk_substeps: windows per step of the collision bound (``substeps`` there).
+        risk_updates: the collision bound of steps 2 … N assumes the vehicle's expected
+            measurement update at each step end (:func:`jaxnav.belief.rollout` with ``R``:
+            the covariance the EKF will have when it gets there, as it observes every
+            step and decides again); the first step, the one executed, is the same either
+            way. ``False``: the open-loop prediction of the paper (12) for every step,
+            whose 3-σ ellipse at the horizon's end is about 1 m across at σ = 0.1, so that
+            no decision passes a wall within 1 % (README: the measured effect).
         risk_weight: weight of the risk term of rule ``"risk"`` (world units).
         model: motion model of the prediction, ``"arc"`` (exact) or ``"euler"`` (paper).
         ellipse: reward ellipse, ``"diag"`` (paper) or ``"full"`` (Mahalanobis).
@@ -113,10 +132,13 @@ class PlannerConfig:
     dt: float = 1.0
     num_durations: int = 128
     first_arc_span: float = 2 * math.pi
-    families: tuple[str, ...] = cand.FAMILIES
+    families: tuple[str, ...] | None = None
     rule: str = "chance"
+    cost_to_go: str = "lattice"
+    lattice: ctg.Lattice = _DEFAULT_LATTICE
     risk_budget: float = 0.01
     risk_substeps: int = risk_lib.SUBSTEPS
+    risk_updates: bool = True
     risk_weight: float = 1.0
     model: str = "arc"
     ellipse: str = "diag"
@@ -154,13 +176,20 @@ class PlannerConfig:
             "fallback": FALLBACKS,
             "model": dynamics.MODELS,
             "ellipse": reward_lib.ELLIPSE_VARIANTS,
+            "cost_to_go": COSTS_TO_GO,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(
                     f"PlannerConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
                 )
+        if not isinstance(self.lattice, ctg.Lattice):
+            raise ValueError(
+                f"PlannerConfig.lattice must be a costtogo.Lattice, got {self.lattice!r}"
+            )
         families = self.families
+        if families is None:
+            families = cand.FAMILIES if self.rule == "chance" else ("words", "arc")
         if (
             isinstance(families, str)
             or not isinstance(families, tuple | list)
@@ -172,8 +201,11 @@ class PlannerConfig:
                 f"got {families!r}"
             )
         object.__setattr__(self, "families", tuple(f for f in cand.FAMILIES if f in families))
-        if not isinstance(self.refine, bool):
-            raise ValueError(f"PlannerConfig.refine must be a bool, got {self.refine!r}")
+        for name in ("refine", "risk_updates"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(
+                    f"PlannerConfig.{name} must be a bool, got {getattr(self, name)!r}"
+                )
         if self.refine_optimizer not in _optax_names():
             raise ValueError(
                 f"PlannerConfig.refine_optimizer: unknown optax optimiser {self.refine_optimizer!r}"
@@ -184,12 +216,22 @@ def num_candidates(config: PlannerConfig) -> int:
     """Number of candidates that :func:`plan` scores per decision under ``config``.
 
     >>> num_candidates(PlannerConfig())
-    6912
+    7680
     """
     if config.rule == "sequential":
         return config.num_durations
-    per_family = {"words": rs.NUM_WORDS, "arc": 6}
+    per_family = {"words": rs.NUM_WORDS, "arc": 6, "lattice": 6}
     return config.num_durations * sum(per_family[f] for f in config.families)
+
+
+def uses_table(config: PlannerConfig) -> bool:
+    """Whether decisions under ``config`` need a :class:`jaxnav.costtogo.CostToGo` table."""
+    return _lattice_progress(config) or "lattice" in config.families
+
+
+def _lattice_progress(config: PlannerConfig) -> bool:
+    """Rule "chance" with the lattice cost-to-go (other rules do not select on progress)."""
+    return config.rule == "chance" and config.cost_to_go == "lattice"
 
 
 def _is_int(value) -> bool:
@@ -229,7 +271,7 @@ class Decision(NamedTuple):
         beliefs: the N predicted beliefs of the returned controls.
         num_feasible: number of feasible candidates (reward ≥ 0; rule "chance": moving,
             risk ≤ budget).
-        status: one of REFERENCE, MODIFIED, NO_FEASIBLE, AT_GOAL.
+        status: one of REFERENCE, MODIFIED, NO_FEASIBLE, AT_GOAL, WAIT.
         reference: the Reeds-Shepp optimum from the mean (the paper's planner path).
         reference_first_arc: its first-arc duration, seconds.
         risk: the collision bound (:func:`jaxnav.risk.collision_bound`) of the returned
@@ -288,27 +330,47 @@ def predict(b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig
 
 
 def horizon_risk(b: Belief, us, bs: Belief, scenario: Scenario, config: PlannerConfig):
-    """The collision bound of controls ``us`` with predicted beliefs ``bs`` from ``b``."""
+    """The collision bound of controls ``us`` with predicted beliefs ``bs`` from ``b``.
+
+    Under ``config.risk_updates`` the beliefs are those with the expected updates instead
+    (same means, the posterior covariances), computed here.
+    """
+    if config.risk_updates:
+        bs = belief_lib.rollout(
+            b, us, config.dt, scenario.Q, config.model, scenario.noise_model, R=scenario.R
+        )
     return risk_lib.collision_bound(
         b, us, config.dt, scenario, config.model, config.risk_substeps, beliefs=bs
     )
 
 
-def progress(length, bs: Belief, scenario: Scenario, config: PlannerConfig):
-    """Time driven within the horizon plus the Reeds-Shepp time from its end to the goal."""
+def progress(length, bs: Belief, scenario: Scenario, config: PlannerConfig, table=None):
+    """Time driven within the horizon plus the cost-to-go from its end, seconds.
+
+    The cost-to-go is ``table``'s (:func:`jaxnav.costtogo.lookup`) for rule ``"chance"``
+    with ``cost_to_go="lattice"``, else the Reeds-Shepp time to the goal pose.
+    """
     horizon_time = config.horizon * config.dt
     driven = jnp.minimum(length / scenario.v_max, horizon_time)
+    if _lattice_progress(config):
+        return driven + ctg.lookup(table, bs.mean[-1])
     rest = rs.distance(bs.mean[-1], scenario.goal, scenario.turning_radius)
     return driven + rest / scenario.v_max
 
 
 def score_path(
-    b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig, with_risk: bool = True
+    b: Belief,
+    steer,
+    lengths,
+    scenario: Scenario,
+    config: PlannerConfig,
+    with_risk: bool = True,
+    table: ctg.CostToGo | None = None,
 ) -> Scores:
     """:class:`Scores` of ONE path (no candidate axis); :func:`score` vmaps it.
 
     ``with_risk=False`` (static) leaves ``risk`` and ``progress`` at 0 (the reward rules
-    select without them).
+    select without them); ``table`` is the cost-to-go of ``progress`` (``cost_to_go="lattice"``).
     """
     params = reward_params(scenario, config.k_sigma)
     us, bs = predict(b, steer, lengths, scenario, config)
@@ -318,17 +380,22 @@ def score_path(
     length = jnp.sum(jnp.abs(lengths))
     if with_risk:
         risk = horizon_risk(b, us, bs, scenario, config)
-        prog = progress(length, bs, scenario, config)
+        prog = progress(length, bs, scenario, config, table)
     else:
         risk = prog = jnp.zeros((), value.dtype)
     return Scores(us, bs, value, dist, length, margin, risk, prog)
 
 
 def score(
-    b: Belief, paths: rs.Path, scenario: Scenario, config: PlannerConfig, with_risk: bool = True
+    b: Belief,
+    paths: rs.Path,
+    scenario: Scenario,
+    config: PlannerConfig,
+    with_risk: bool = True,
+    table: ctg.CostToGo | None = None,
 ) -> Scores:
     """Controls, predicted beliefs, reward and selection keys of every path in ``paths``."""
-    return jax.vmap(lambda s, ell: score_path(b, s, ell, scenario, config, with_risk))(
+    return jax.vmap(lambda s, ell: score_path(b, s, ell, scenario, config, with_risk, table))(
         paths.steer, paths.lengths
     )
 
@@ -357,7 +424,13 @@ def _stop_controls(horizon: int, dtype) -> Float[Array, "N P 3"]:
     return us.at[:, -1, 2].set(1)
 
 
-def evaluate_core(b: Belief, scenario: Scenario, config: PlannerConfig, with_risk: bool = True):
+def evaluate_core(
+    b: Belief,
+    scenario: Scenario,
+    config: PlannerConfig,
+    with_risk: bool = True,
+    table: ctg.CostToGo | None = None,
+):
     """Candidates of ``config`` from ``b``, their :class:`Scores`, and the reference path."""
     r = scenario.turning_radius
     step = cand.grid_step(scenario.omega_max, config.num_durations, config.first_arc_span)
@@ -369,9 +442,17 @@ def evaluate_core(b: Belief, scenario: Scenario, config: PlannerConfig, with_ris
         )
     else:
         cs, reference = cand.generate(
-            b.mean, scenario.goal, r, scenario.v_max, config.num_durations, step, config.families
+            b.mean,
+            scenario.goal,
+            r,
+            scenario.v_max,
+            config.num_durations,
+            step,
+            config.families,
+            table,
+            config.horizon * config.dt,
         )
-    return cs, score(b, cs.path, scenario, config, with_risk), reference
+    return cs, score(b, cs.path, scenario, config, with_risk, table), reference
 
 
 def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
@@ -380,28 +461,36 @@ def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
 
 
 def _select_chance(cs: cand.Candidates, s: Scores, stop_risk, config: PlannerConfig):
-    """Rule "chance": (index, feasible mask, any feasible, stop instead of the index)."""
+    """Rule "chance": (index, feasible mask, any feasible, stop instead of the index, wait)."""
     usable = cs.valid & _moves_first(s.controls)
     feasible = usable & (s.risk <= config.risk_budget)
     any_feasible = jnp.any(feasible)
     safest = _lexmin(usable, s.risk, s.progress)
     index = jnp.where(any_feasible, _lexmin(feasible, s.progress, s.risk), safest)
     stop = ~any_feasible & ((stop_risk <= s.risk[safest]) | ~jnp.any(usable))
-    return index, feasible, any_feasible, stop
+    wait = ~any_feasible & (stop_risk <= config.risk_budget)
+    return index, feasible, any_feasible, stop | wait, wait
 
 
-def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
-    """:func:`plan` without input validation or jit (for use inside other traced code)."""
+def plan_core(
+    b: Belief, scenario: Scenario, config: PlannerConfig, table: ctg.CostToGo | None = None
+) -> Decision:
+    """:func:`plan` without input validation or jit (for use inside other traced code).
+
+    ``table`` is the cost-to-go when :func:`uses_table` (cast to the belief's dtype).
+    """
     dtype = b.mean.dtype
     chance = config.rule == "chance"
-    cs, s, reference = evaluate_core(b, scenario, config, with_risk=chance)
+    cs, s, reference = evaluate_core(b, scenario, config, with_risk=chance, table=table)
     stop_us = _stop_controls(config.horizon, dtype)
     stop_bs = belief_lib.rollout(
         b, stop_us, config.dt, scenario.Q, config.model, scenario.noise_model
     )
     stop_risk = horizon_risk(b, stop_us, stop_bs, scenario, config)
     if chance:
-        index, feasible, any_feasible, stop_fallback = _select_chance(cs, s, stop_risk, config)
+        index, feasible, any_feasible, stop_fallback, wait = _select_chance(
+            cs, s, stop_risk, config
+        )
     else:
         feasible = cs.valid & (s.reward >= 0)
         if config.rule == "sequential":
@@ -419,6 +508,7 @@ def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
             fallback_index = _lexmin(cs.valid & (s.reward >= best), s.distance, s.length)
             index = jnp.where(any_feasible, index, fallback_index)
         stop_fallback = ~any_feasible & (config.fallback == "stop")
+        wait = jnp.zeros((), bool)
     pick = jax.tree.map(lambda a: a[index], (cs, s))
     chosen, chosen_scores = pick
     # Stand still when already at the goal, or when the fallback is to stop; the reported
@@ -433,7 +523,11 @@ def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
     status = jnp.where(
         at_goal,
         AT_GOAL,
-        jnp.where(~any_feasible, NO_FEASIBLE, jnp.where(is_reference, REFERENCE, MODIFIED)),
+        jnp.where(
+            wait,
+            WAIT,
+            jnp.where(~any_feasible, NO_FEASIBLE, jnp.where(is_reference, REFERENCE, MODIFIED)),
+        ),
     )
     zero_path = jax.tree.map(jnp.zeros_like, chosen.path)
 
@@ -461,15 +555,29 @@ def plan_core(b: Belief, scenario: Scenario, config: PlannerConfig) -> Decision:
     if config.refine:
         from jaxnav import refine  # refine imports this module
 
-        decision = refine.refine_decision(b, scenario, decision, config)
+        decision = refine.refine_decision(b, scenario, decision, config, table)
     return decision
 
 
 _plan_jit = jax.jit(plan_core, static_argnames="config")
-_evaluate_jit = jax.jit(evaluate_core, static_argnames="config")
+_evaluate_jit = jax.jit(evaluate_core, static_argnames=("config", "with_risk"))
 
 
-def _boundary(b: Belief, scenario: Scenario, config: PlannerConfig | None):
+def resolve_table(scenario: Scenario, config: PlannerConfig, table, dtype):
+    """The cost-to-go ``config`` needs (built and memoised when None), checked, in ``dtype``.
+
+    None when the config needs none. A table for another world is refused (ValueError).
+    """
+    if not uses_table(config):
+        return None
+    if table is None:
+        table = ctg.table_for(scenario, config.lattice)
+    else:
+        ctg.check_table(table, scenario, config.lattice)
+    return table.astype(dtype)
+
+
+def _boundary(b: Belief, scenario: Scenario, config: PlannerConfig | None, table=None):
     """Validate the public arguments; the belief in its own dtype, the scenario traced."""
     config = PlannerConfig() if config is None else config
     if not isinstance(config, PlannerConfig):
@@ -489,11 +597,15 @@ def _boundary(b: Belief, scenario: Scenario, config: PlannerConfig | None):
     if not jnp.issubdtype(dtype, jnp.floating):  # an integer mean: JAX's default float
         dtype = jnp.result_type(float)
     b = Belief(jnp.asarray(b.mean, dtype), jnp.asarray(b.cov, dtype))
-    return b, scenario.astype(dtype).traced(), config
+    table = resolve_table(scenario, config, table, dtype)
+    return b, scenario.astype(dtype).traced(), config, table
 
 
 def evaluate(
-    b: Belief, scenario: Scenario, config: PlannerConfig | None = None
+    b: Belief,
+    scenario: Scenario,
+    config: PlannerConfig | None = None,
+    table: ctg.CostToGo | None = None,
 ) -> tuple[cand.Candidates, Scores]:
     """Every candidate :func:`plan` considers from ``b``, and its :class:`Scores`.
 
@@ -506,12 +618,17 @@ def evaluate(
     >>> cs.valid.shape == scores.reward.shape == (num_candidates(PlannerConfig(num_durations=8)),)
     True
     """
-    b, scenario, config = _boundary(b, scenario, config)
-    cs, scores, _ = _evaluate_jit(b, scenario, config)
+    b, scenario, config, table = _boundary(b, scenario, config, table)
+    cs, scores, _ = _evaluate_jit(b, scenario, config, config.rule == "chance", table)
     return cs, scores
 
 
-def plan(b: Belief, scenario: Scenario, config: PlannerConfig | None = None) -> Decision:
+def plan(
+    b: Belief,
+    scenario: Scenario,
+    config: PlannerConfig | None = None,
+    table: ctg.CostToGo | None = None,
+) -> Decision:
     """Decide what to do from belief ``b`` in ``scenario`` (jit-compiled once per config).
 
     Args:
@@ -519,12 +636,16 @@ def plan(b: Belief, scenario: Scenario, config: PlannerConfig | None = None) -> 
         scenario: the world (goal, obstacles, vehicle, noise); checked again by
             :func:`jaxnav.scenarios.check_scenario`.
         config: planner settings; default ``PlannerConfig()``.
+        table: the map's cost-to-go (:func:`jaxnav.costtogo.build`), when the config uses
+            one: build it once to plan many decisions in one map. Default: built on first
+            use and memoised per world. A table built for another world is refused.
 
     Returns:
         A :class:`Decision`; ``decision.controls[0]`` is the control to execute now.
 
     Raises:
-        ValueError: a bad belief, scenario or config (naming the field), before tracing.
+        ValueError: a bad belief, scenario, config or table (naming the field), before
+            tracing.
 
     >>> import jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig4a")
@@ -532,4 +653,4 @@ def plan(b: Belief, scenario: Scenario, config: PlannerConfig | None = None) -> 
     >>> STATUS_NAMES[int(d.status)] in STATUS_NAMES, d.controls.shape
     (True, (3, 7, 3))
     """
-    return _plan_jit(*_boundary(b, scenario, config))
+    return _plan_jit(*_boundary(b, scenario, config, table))

@@ -23,6 +23,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Ellipse
 
+from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
 from jaxnav.candidates import Candidates
 from jaxnav.closed_loop import Episode
@@ -103,6 +104,40 @@ def plot_map(ax: Axes, scenario: Scenario):
     if scenario.bounds is not None:
         ax.set_xlim(*scenario.bounds[:2])
         ax.set_ylim(*scenario.bounds[2:])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    return ax.figure
+
+
+def plot_cost_to_go(ax: Axes, table: ctg.CostToGo, heading: float, start=None, steps: int = 400):
+    """The cost-to-go (seconds) at one ``heading`` as a heat map, and its greedy path.
+
+    Unreachable poses (``+inf``: obstacles, closed-off pockets) are left blank. With
+    ``start`` (a pose (3,)), the table's own path from it (:func:`jaxnav.costtogo.greedy`,
+    up to ``steps`` primitives) is drawn on top, reverse stretches dashed.
+    """
+    if not isinstance(table, ctg.CostToGo):
+        raise ValueError(f"table must be a costtogo.CostToGo, got {type(table).__name__}")
+    _, nx, ny = table.values.shape
+    cell, origin = float(table.cell), np.asarray(table.origin, np.float64)
+    xs = origin[0] + cell * np.arange(nx)
+    ys = origin[1] + cell * np.arange(ny)
+    grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+    poses = np.concatenate([grid, np.full((grid.shape[0], 1), heading)], axis=1)
+    dtype = table.values.dtype
+    values = np.asarray(jax.vmap(lambda p: ctg.lookup(table, p))(jnp.asarray(poses, dtype)))
+    values = np.ma.masked_invalid(values.reshape(nx, ny).T)
+    image = ax.pcolormesh(xs, ys, values, shading="nearest", cmap="viridis_r")
+    ax.figure.colorbar(image, ax=ax, label=f"cost-to-go (s) at heading {heading:.2f} rad")
+    if start is not None:
+        moves, path = ctg.greedy(table, jnp.asarray(start, dtype), steps)
+        moves, path = np.asarray(moves), np.asarray(path)
+        n = int(np.sum(moves >= 0))
+        for k in range(n):
+            gear = ctg.PRIMITIVES[moves[k]][1]
+            ax.plot(*path[k : k + 2, :2].T, "-" if gear > 0 else "--", color="tab:red", lw=2)
+        ax.plot([], [], "-", color="tab:red", lw=2, label="cost-to-go path (dashed: reverse)")
     ax.set_aspect("equal")
     ax.set_xlabel("x")
     ax.set_ylabel("y")

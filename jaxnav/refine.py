@@ -330,7 +330,7 @@ def _close_goal(d0, b, scenario, path, config, target):
     return d
 
 
-def _refine(b, scenario, path, config, base: planner.Scores):
+def _refine(b, scenario, path, config, base: planner.Scores, table=None):
     """Refinement with the original path's scores ``base`` given (see :func:`refine_path`)."""
     dtype = b.mean.dtype
     v_max = scenario.v_max
@@ -343,7 +343,7 @@ def _refine(b, scenario, path, config, base: planner.Scores):
     # back to the original's error (closing further is not asked for and costs reward).
     d = _close_goal(d, b, scenario, path, config, jnp.where(err0 <= tol, tol / 100, err0))
     proposal = rs.Path(path.steer, _lengths(path, d, v_max), path.word)
-    new = planner.score_path(b, proposal.steer, proposal.lengths, scenario, config)
+    new = planner.score_path(b, proposal.steer, proposal.lengths, scenario, config, table=table)
     err1 = terminal_error(b.mean, proposal, scenario.goal, r)
     loss0 = _loss_of(base.beliefs, d0, err0, scenario, config)
     loss1 = _loss_of(new.beliefs, d, err1, scenario, config)
@@ -375,7 +375,7 @@ def _refine(b, scenario, path, config, base: planner.Scores):
 
 
 def refine_path(
-    b: Belief, scenario: Scenario, path: rs.Path, config: planner.PlannerConfig
+    b: Belief, scenario: Scenario, path: rs.Path, config: planner.PlannerConfig, table=None
 ) -> RefineResult:
     """Refine the segment durations of ONE path (module docstring: loss, steps, acceptance).
 
@@ -391,6 +391,7 @@ def refine_path(
             ``refine_learning_rate``, ``refine_temperature``, ``refine_time_weight``,
             ``refine_goal_weight`` and the prediction settings (``refine`` itself is not
             consulted).
+        table: the cost-to-go (:func:`jaxnav.planner.uses_table`), if the config uses one.
 
     Returns:
         A :class:`RefineResult`.
@@ -408,19 +409,23 @@ def refine_path(
     >>> bool(out.scores.reward >= before.reward), bool(out.terminal_error < 1e-6)
     (True, True)
     """
-    base = planner.score_path(b, path.steer, path.lengths, scenario, config)
-    return _refine(b, scenario, path, config, base)
+    base = planner.score_path(b, path.steer, path.lengths, scenario, config, table=table)
+    return _refine(b, scenario, path, config, base, table)
 
 
 def refine_decision(
-    b: Belief, scenario: Scenario, decision: planner.Decision, config: planner.PlannerConfig
+    b: Belief,
+    scenario: Scenario,
+    decision: planner.Decision,
+    config: planner.PlannerConfig,
+    table=None,
 ) -> planner.Decision:
     """The decision with its path refined by :func:`refine_path`, when that is accepted.
 
     The returned decision is self-consistent: ``controls``, ``path``, ``beliefs``, ``reward``
     and ``first_arc`` (the first segment's duration) are those of the returned path, and
     ``status`` becomes ``MODIFIED`` when a refined path is kept. Decisions with status
-    ``NO_FEASIBLE`` or ``AT_GOAL`` are returned unchanged, as is any decision whose
+    ``NO_FEASIBLE``, ``AT_GOAL`` or ``WAIT`` are returned unchanged, as is any decision whose
     refinement is rejected (bit for bit). ``num_feasible``, ``family`` and the reference are
     never changed.
 
@@ -429,6 +434,7 @@ def refine_decision(
         scenario: the world (dtype of ``b.mean``).
         decision: the output of :func:`jaxnav.planner.plan_core` for ``b``.
         config: planner settings.
+        table: the cost-to-go of the decision (:func:`jaxnav.planner.plan_core`), if any.
 
     Returns:
         A :class:`jaxnav.planner.Decision`.
@@ -455,14 +461,15 @@ def refine_decision(
         ),
         risk=decision.risk,
         progress=planner.progress(
-            jnp.sum(jnp.abs(decision.path.lengths)), decision.beliefs, scenario, config
+            jnp.sum(jnp.abs(decision.path.lengths)), decision.beliefs, scenario, config, table
         ),
     )
-    out = _refine(b, scenario, decision.path, config, base)
+    out = _refine(b, scenario, decision.path, config, base, table)
     use = (
         out.accepted
         & (decision.status != planner.NO_FEASIBLE)
         & (decision.status != planner.AT_GOAL)
+        & (decision.status != planner.WAIT)
     )
 
     def pick(a, o):

@@ -1,6 +1,8 @@
 r"""Uncertainty sweeps: closed-loop episodes over a grid, written durably as they finish.
 
-The grid is scenarios × planner variants × uncertainty levels σ × Monte Carlo seeds. At
+The grid is scenarios × planner variants (a :class:`jaxnav.PlannerConfig`, or an
+:class:`jaxnav.mppi.MPPIConfig` for the sampling baseline) × uncertainty levels σ × Monte
+Carlo seeds. At
 level σ the scenario's initial, actuator and sensor standard deviations are all σ
 (:meth:`jaxnav.Scenario.with_uncertainty`, the paper's sweep). Episode ``seed`` runs with
 ``jax.random.key(seed)`` in every cell, so cells share their random numbers (paired
@@ -50,6 +52,7 @@ import numpy as np
 
 from jaxnav import closed_loop, scenarios
 from jaxnav.closed_loop import OUTCOME_NAMES, Episode, Metrics
+from jaxnav.mppi import MPPIConfig
 from jaxnav.planner import PlannerConfig
 from jaxnav.scenarios import Scenario
 
@@ -64,17 +67,19 @@ KEY_COLUMNS = ("scenario", "variant", "sigma", "seed")
 METRIC_COLUMNS = Metrics._fields
 COLUMNS = KEY_COLUMNS + METRIC_COLUMNS
 
-VARIANTS: dict[str, PlannerConfig] = {
+VARIANTS: dict[str, PlannerConfig | MPPIConfig] = {
     "algorithm1": PlannerConfig(rule="sequential", num_durations=1024),
     "mahalanobis": PlannerConfig(rule="sequential", num_durations=1024, ellipse="full"),
     "refined": PlannerConfig(rule="sequential", num_durations=1024, refine=True, refine_steps=20),
     "paper-rule": PlannerConfig(rule="paper", num_durations=64),
     "risk": PlannerConfig(rule="risk", num_durations=64),
     "default": PlannerConfig(),
+    "mppi": MPPIConfig(),
 }
 """Named planner variants: the paper's Algorithm 1 (``rule="sequential"``, G = 1024), the
 same with the full Mahalanobis ellipse, the same with the optax refinement, the ``paper``
-and ``risk`` rules over all candidate families (G = 64), and the default config."""
+and ``risk`` rules over all candidate families (G = 64), the default config, and the MPPI
+baseline (:mod:`jaxnav.mppi`, its defaults)."""
 
 DEFAULT_SCENARIOS = ("paper-fig4a", "paper-fig5")
 DEFAULT_VARIANTS = ("algorithm1", "mahalanobis")
@@ -98,13 +103,19 @@ def resolve_scenarios(items: Iterable[str | Scenario]) -> dict[str, Scenario]:
     return out
 
 
-def resolve_variants(items: Iterable[str] | Mapping[str, PlannerConfig]) -> dict:
+def resolve_variants(items: Iterable[str] | Mapping[str, PlannerConfig | MPPIConfig]) -> dict:
     """Planner configs by name: a mapping name -> config, or names from :data:`VARIANTS`."""
     if isinstance(items, Mapping):
         out = dict(items)
         for name, config in out.items():
-            if not isinstance(name, str) or not name or not isinstance(config, PlannerConfig):
-                raise ValueError(f"variants: {name!r} must map a name to a PlannerConfig")
+            if (
+                not isinstance(name, str)
+                or not name
+                or not isinstance(config, PlannerConfig | MPPIConfig)
+            ):
+                raise ValueError(
+                    f"variants: {name!r} must map a name to a PlannerConfig or an MPPIConfig"
+                )
     else:
         out = {}
         for name in items:
@@ -147,9 +158,15 @@ def _json_normal(x):
     return json.loads(json.dumps(x))
 
 
+def _definition(config: PlannerConfig | MPPIConfig) -> dict:
+    """A variant's fields as the manifest records them (an MPPIConfig tagged as such)."""
+    fields = dataclasses.asdict(config)
+    return {"controller": "mppi", **fields} if isinstance(config, MPPIConfig) else fields
+
+
 def manifest(
     scenario_map: Mapping[str, Scenario],
-    variant_map: Mapping[str, PlannerConfig],
+    variant_map: Mapping[str, PlannerConfig | MPPIConfig],
     chunk: int,
     max_steps: int,
 ) -> dict:
@@ -162,7 +179,7 @@ def manifest(
             "chunk": chunk,
             "max_steps": max_steps,
             "scenarios": {k: scenarios.to_dict(s) for k, s in scenario_map.items()},
-            "variants": {k: dataclasses.asdict(c) for k, c in variant_map.items()},
+            "variants": {k: _definition(c) for k, c in variant_map.items()},
         }
     )
 
@@ -332,7 +349,12 @@ def chunk_keys(index: int, chunk: int):
 
 
 def run_chunk(
-    scenario: Scenario, config: PlannerConfig, sigma: float, index: int, chunk: int, max_steps
+    scenario: Scenario,
+    config: PlannerConfig | MPPIConfig,
+    sigma: float,
+    index: int,
+    chunk: int,
+    max_steps,
 ) -> Episode:
     """The episodes of chunk ``index`` at level σ (a full chunk, leading axis = seeds)."""
     s = scenario.with_uncertainty(sigma)
@@ -340,7 +362,12 @@ def run_chunk(
 
 
 def sample_paths(
-    scenario: Scenario, config: PlannerConfig, sigmas, count: int, chunk: int, max_steps: int
+    scenario: Scenario,
+    config: PlannerConfig | MPPIConfig,
+    sigmas,
+    count: int,
+    chunk: int,
+    max_steps: int,
 ) -> dict[float, Episode]:
     """The first ``count`` episodes (seeds 0 ..) at every σ, as the sweep computed them.
 
@@ -375,7 +402,7 @@ def episode_rows(scenario: str, variant: str, sigma: float, first_seed: int, met
 def run(
     out: str | os.PathLike,
     scenario_items: Iterable[str | Scenario] = DEFAULT_SCENARIOS,
-    variant_items: Iterable[str] | Mapping[str, PlannerConfig] = DEFAULT_VARIANTS,
+    variant_items: Iterable[str] | Mapping[str, PlannerConfig | MPPIConfig] = DEFAULT_VARIANTS,
     *,
     sigmas: Iterable[float] = DEFAULT_SIGMAS,
     seeds: int = 20,
@@ -388,7 +415,8 @@ def run(
     Args:
         out: output folder (created; an existing sweep folder is resumed).
         scenario_items: built-in names, TOML paths or :class:`Scenario` objects.
-        variant_items: names from :data:`VARIANTS` or a mapping name -> PlannerConfig.
+        variant_items: names from :data:`VARIANTS` or a mapping name -> PlannerConfig or
+            MPPIConfig.
         sigmas: uncertainty levels (all standard deviations of the scenario).
         seeds: Monte Carlo episodes per cell (seeds 0 .. seeds-1).
         chunk: episodes per batched call and per durable write.

@@ -11,6 +11,7 @@ Hypothesis profile, chosen with the environment variable ``HYPOTHESIS_PROFILE``:
 
 import gc
 import os
+import tempfile
 
 import jax
 import pytest
@@ -18,6 +19,14 @@ from hypothesis import settings
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+# A persistent compilation cache: modules free their programs (below) and the CLI tests and
+# notebooks run in subprocesses, so the same programs are otherwise compiled again and
+# again. The environment variable carries it to the subprocesses; a set one is kept.
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxnav-test-jax-cache")
+)
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True, database=None)
 settings.register_profile("long", max_examples=2000, deadline=None)
@@ -37,7 +46,6 @@ def _release_compiled_programs():
 def pytest_collection_finish(session):
     """Start executing the notebooks in the background when their tests are collected."""
     if any(item.path.name == "test_notebooks.py" for item in session.items):
-        import tempfile
         from pathlib import Path
 
         import notebook_runner

@@ -279,7 +279,7 @@ CONFIG_CASES = [
     config_case("families-empty", dict(families=()), config_field("families", "must be")),
     config_case("families-text", dict(families="words"), config_field("families", "must be")),
     config_case("families-unknown", dict(families=("words", "spline")), "families must be"),
-    config_case("families-none", dict(families=None), config_field("families", "must be")),
+    config_case("families-empty-list", dict(families=[]), config_field("families", "must be")),
     config_case("families-int", dict(families=3), config_field("families", "must be")),
     config_case(
         "risk-negative", dict(risk_weight=-1.0), config_field("risk_weight", "must be finite")
@@ -372,7 +372,9 @@ def sim_case(case_id, match, key=KEY, scenario=WORLD, config=CONFIG, many=False,
 
 SIMULATE_CASES = [
     sim_case("scenario-dict", "scenario must be a Scenario, got dict", scenario={"a": 1}),
-    sim_case("config-text", "config must be a PlannerConfig, got str", config="fast"),
+    sim_case(
+        "config-text", "config must be a PlannerConfig or an MPPIConfig, got str", config="fast"
+    ),
     sim_case("scenario-eps", "scenario.goal_eps must be finite and > 0", scenario=BAD_EPS),
     sim_case("scenario-R", r"^scenario\.start_cov: not positive", scenario=BAD_START_COV),
     sim_case("max-steps-zero", "max_steps must be an int >= 1, got 0", max_steps=0),

@@ -19,7 +19,7 @@ generate = jax.jit(cand.generate, static_argnums=(4, 6))
 
 @pytest.fixture(scope="module")
 def batch():
-    return generate(START, GOAL, R, V, G, STEP, cand.FAMILIES)[0]
+    return generate(START, GOAL, R, V, G, STEP, ("words", "arc"))[0]
 
 
 def ends(batch):

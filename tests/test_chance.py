@@ -19,7 +19,11 @@ from jaxnav import reeds_shepp as rs
 from jaxnav.planner import PlannerConfig
 
 COUNT = 64
-CHANCE = PlannerConfig(num_durations=16)
+# The rule's mechanics against oracles written here: the Reeds-Shepp cost-to-go and the
+# open-loop bound (tests/test_navigation.py checks the lattice and the expected updates).
+CHANCE = PlannerConfig(
+    num_durations=16, cost_to_go="reeds-shepp", families=("words", "arc"), risk_updates=False
+)
 PAPER = dataclasses.replace(CHANCE, rule="paper")
 SEQUENTIAL = dataclasses.replace(CHANCE, rule="sequential")
 
@@ -92,14 +96,15 @@ def test_a_wall_crossed_between_step_ends_is_avoided_by_chance_not_by_the_paper(
         x = xs[-1]
 
 
-def test_no_feasible_candidate_stops_and_reports_it():
-    """Surrounded at 0.6 m: every moving candidate exceeds the budget; standing still is the
-    least risky decision, braked for the whole horizon (controls all zero)."""
+def test_no_feasible_move_waits_and_reports_it():
+    """Surrounded at 0.6 m: every moving candidate exceeds the budget, standing still does
+    not: the decision is to wait, braked for the whole horizon (controls all zero)."""
     angles = np.linspace(0, 2 * np.pi, COUNT, endpoint=False)
     ring = 0.6 * np.column_stack([np.cos(angles), np.sin(angles)])
     s = world(ring, goal=(4.0, 0.0, 0.0), sigma=0.1)
     d = planner.plan(s.belief, s, CHANCE)
-    assert int(d.status) == planner.NO_FEASIBLE and int(d.num_feasible) == 0
+    assert int(d.status) == planner.WAIT and int(d.num_feasible) == 0
+    assert float(d.risk) <= CHANCE.risk_budget
     np.testing.assert_array_equal(np.asarray(d.controls[:, :, :2]), 0.0)
     stop_risk = risk.collision_bound(s.belief, d.controls, 1.0, s)
     np.testing.assert_allclose(float(d.risk), float(stop_risk))
@@ -119,7 +124,7 @@ def test_a_decision_that_is_not_no_feasible_always_moves():
         if int(d.status) in (planner.REFERENCE, planner.MODIFIED):
             assert driven > 0 and float(d.risk) <= CHANCE.risk_budget
         else:
-            assert int(d.status) == planner.NO_FEASIBLE and driven == 0
+            assert int(d.status) in (planner.NO_FEASIBLE, planner.WAIT) and driven == 0
 
 
 def test_a_larger_budget_never_makes_less_progress():

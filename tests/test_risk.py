@@ -26,7 +26,7 @@ FAR = 1e3  # padding points lie at (FAR, -FAR): never reached
 PER_STEP = 32  # checked instants per step in the Monte Carlo
 N_MC = 5000
 BATCH = 4  # candidates per world
-CONFIG = jaxnav.PlannerConfig(num_durations=16)
+CONFIG = jaxnav.PlannerConfig(num_durations=16, rule="paper")  # its Reeds-Shepp candidates
 MC_FLOOR = 0.002  # ratios bound / MC are collected for MC >= this
 
 
