@@ -353,6 +353,10 @@ def progress(length, bs: Belief, scenario: Scenario, config: PlannerConfig, tabl
     horizon_time = config.horizon * config.dt
     driven = jnp.minimum(length / scenario.v_max, horizon_time)
     if _lattice_progress(config):
+        if table is None:
+            raise ValueError(
+                'cost_to_go="lattice" needs the cost-to-go table (jaxnav.planner.resolve_table)'
+            )
         return driven + ctg.lookup(table, bs.mean[-1])
     rest = rs.distance(bs.mean[-1], scenario.goal, scenario.turning_radius)
     return driven + rest / scenario.v_max

@@ -443,7 +443,8 @@ def refine_decision(
     >>> s = jaxnav.scenarios.load("paper-fig4a")
     >>> d = jaxnav.plan(s.belief, s, planner.PlannerConfig(num_durations=32))
     >>> c = planner.PlannerConfig(num_durations=32, refine=True)
-    >>> r = jax.jit(refine_decision, static_argnames="config")(s.belief, s, d, c)
+    >>> table = planner.resolve_table(s, c, None, s.start.dtype)
+    >>> r = jax.jit(refine_decision, static_argnames="config")(s.belief, s, d, c, table)
     >>> bool(r.reward >= d.reward), planner.STATUS_NAMES[int(r.status)]
     (True, 'modified')
     """

@@ -182,3 +182,11 @@ def test_default_planner_reaches_goals_the_reeds_shepp_optimum_cannot(name):
 def test_the_lattice_family_without_a_table_is_refused():
     with pytest.raises(ValueError, match="needs a cost-to-go table"):
         cand.generate(jnp.zeros(3), jnp.array([2.0, 1.0, 0.0]), 1.0, 1.0, 4, 0.25, ("lattice",))
+
+
+def test_scoring_without_the_table_it_needs_is_refused():
+    s = jaxnav.scenarios.load("paper-fig5")
+    path = jaxnav.reeds_shepp.shortest(s.start, s.goal, 1.0)
+    steer, lengths = jnp.pad(path.steer, (0, 1)), jnp.pad(path.lengths, (0, 1))
+    with pytest.raises(ValueError, match="needs the cost-to-go table"):
+        planner.score_path(s.belief, steer, lengths, s, SMALL)

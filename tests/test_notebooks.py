@@ -42,7 +42,7 @@ def code_outputs(book, kind):
 @pytest.mark.parametrize(
     "name, text, figures",
     [
-        ("decision_paths", ["status:", "outcome:"], 2),
+        ("decision_paths", ["status:", "V(start) =", "outcome:"], 3),
         ("uncertainty_sweep", ["episodes in", "Wilson 95 %"], 2),
     ],
 )
