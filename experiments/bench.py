@@ -42,6 +42,52 @@ SECTIONS: dict[str, Callable[[], None]] = {}
 
 
 # ---------------------------------------------------------------------------------------
+# compile: how long a user waits before the first result, and the run time beside it
+
+
+def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> None:
+    """Compile seconds (lowering included) of the programs a user waits for, float32:
+    ``rs.shortest`` vmapped over ``poses`` poses, the default ``plan`` on ``paper-fig4a``,
+    and ``simulate`` at the default config; beside each its run time, which a smaller
+    program must not make slower."""
+    import jax.numpy as jnp
+
+    import jaxnav
+    from jaxnav import closed_loop, planner
+    from jaxnav import reeds_shepp as rs
+
+    starts = jax.random.uniform(jax.random.key(0), (poses, 3), jnp.float32, -5, 5)
+    goal = jnp.array([1.0, 2.0, 0.5], jnp.float32)
+    shortest = jax.jit(jax.vmap(lambda p: rs.shortest(p, goal, 1.0)))
+    t_c = compile_seconds(shortest, starts)
+    t_r = median_seconds(lambda: shortest(starts), repeats)
+    print(f"rs.shortest x{poses}: compile {t_c:.2f} s (target ≤ 1.5 s), run {t_r * 1e3:.2f} ms")
+
+    s = jaxnav.scenarios.load("paper-fig4a").astype(jnp.float32)
+    config = jaxnav.PlannerConfig()
+    args = planner._boundary(s.belief, s, config)
+    t_c = compile_seconds(planner._plan_jit, *args)
+    jaxnav.plan(s.belief, s, config)
+    t_r = median_seconds(lambda: jaxnav.plan(s.belief, s, config), repeats)
+    print(f"plan (default): compile {t_c:.2f} s (target ≤ 4 s), run {t_r * 1e3:.1f} ms")
+
+    table = planner.resolve_table(s, config, None, jnp.float32)
+    key = jax.random.key(0)
+    t_c = compile_seconds(
+        closed_loop._simulate_jit, key, s.traced(), config, max_steps, True, table
+    )
+    jaxnav.simulate(key, s, config, max_steps=max_steps)
+    t_r = median_seconds(lambda: jaxnav.simulate(key, s, config, max_steps=max_steps), repeats)
+    print(
+        f"simulate (default, {max_steps} steps): compile {t_c:.2f} s (target ≤ 8 s),"
+        f" run {t_r:.2f} s"
+    )
+
+
+SECTIONS["compile"] = bench_compile
+
+
+# ---------------------------------------------------------------------------------------
 # belief: batched N-step belief rollout (paper eq. 12), against NumPy in the same run
 
 

@@ -45,6 +45,7 @@ __all__ = [
     "predict",
     "predict_within",
     "rollout",
+    "rollout_pair",
     "update",
 ]
 
@@ -491,6 +492,35 @@ def rollout(
     >>> print(np.asarray(bs.cov[:, 1, 1], float).round(4))
     [0.03 0.15 0.45]
     """
+    return _rollout(b, us, dt, Q, model, noise, (R,))[0]
+
+
+def rollout_pair(
+    b: Belief,
+    us: Float[ArrayLike, "N 2"] | Float[ArrayLike, "N P 3"],
+    dt: float | Float[ArrayLike, ""],
+    Q: Float[ArrayLike, "2 2"],
+    model: str,
+    noise: str,
+    R: Float[ArrayLike, "3 3"],
+) -> tuple[Belief, Belief]:
+    """``(rollout(b, us, …), rollout(b, us, …, R=R))`` from one scan: the open-loop beliefs
+    and those with the expected updates share their means and every Jacobian, so both cost
+    little more than one (the planner needs both: reward on the first, risk on the second).
+
+    >>> import jax.numpy as jnp
+    >>> b = Belief(jnp.zeros(3), 0.01 * jnp.eye(3))
+    >>> us = jnp.array([[1.0, 0.0]] * 3)
+    >>> bs, ups = rollout_pair(b, us, 1.0, 0.04 * jnp.eye(2), "arc", "additive", 0.01 * jnp.eye(3))
+    >>> bool((bs.mean == ups.mean).all()), bool((ups.cov[-1, 1, 1] < bs.cov[-1, 1, 1]))
+    (True, True)
+    """
+    return _rollout(b, us, dt, Q, model, noise, (None, R))
+
+
+def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple) -> tuple[Belief, ...]:
+    """The rollout of :func:`rollout` with one covariance track per entry of ``Rs`` (None: no
+    update; a (3, 3) R: the expected update each step), validated; one Belief per track."""
     dtype = _dtype(b)
     dynamics.check_model(model)
     dynamics.check_noise(noise)
@@ -513,9 +543,9 @@ def rollout(
     P = _cov_entries(jnp.asarray(b.cov, dtype))
     q = _q_entries(jnp.asarray(Q, dtype))
     dt = jnp.asarray(dt, dtype)
-    if R is not None:
-        R = jnp.asarray(R, dtype)
-        if R.shape != (3, 3):
+    Rs = tuple(None if R is None else jnp.asarray(R, dtype) for R in Rs)
+    for R in Rs:
+        if R is not None and R.shape != (3, 3):
             raise ValueError(f"R: expected shape (3, 3), got {R.shape}")
     # Performance on XLA:CPU (where each output of a loop fusion recomputes everything it
     # uses, and a while loop's body runs on one thread): all trigonometry depends on the
@@ -534,21 +564,23 @@ def rollout(
         xs = tuple(jax.tree.map(lambda a, i=i: a[:, i], trig) for i in range(pieces.shape[1]))
 
     def body(carry, tr):
-        x, y, cs, sn, P = carry
+        x, y, cs, sn, Ps = carry
         if plain:
             tr = tr._replace(tau=jnp.broadcast_to(dt, tr.v.shape))
         else:
             tr = jax.tree.map(lambda *a: jnp.stack(a, axis=-1), *tr)
         t = dynamics._advance(cs, sn, dynamics._control(tr, model))
-        P = _cov_step(P, t, q)
-        if R is not None:
-            P = _expected_update(P, R)
+        Ps = tuple(_cov_step(P, t, q) for P in Ps)
+        Ps = tuple(P if R is None else _expected_update(P, R) for P, R in zip(Ps, Rs, strict=True))
         x, y = x + t.DX, y + t.DY
-        return (x, y, t.cos, t.sin, P), jnp.stack([x, y, *P])
+        return (x, y, t.cos, t.sin, Ps), jnp.stack([x, y, *(p for P in Ps for p in P)])
 
-    init = (mean[0], mean[1], jnp.cos(mean[2]), jnp.sin(mean[2]), P)
-    _, out = lax.scan(body, init, xs)  # (N, 8): x, y, p00, p01, p02, p11, p12, p22
+    init = (mean[0], mean[1], jnp.cos(mean[2]), jnp.sin(mean[2]), (P,) * len(Rs))
+    _, out = lax.scan(body, init, xs)  # (N, 2 + 6 T): x, y, then p00 … p22 per track
     turn = jnp.sum(pieces[:, :, 1] * (pieces[:, :, 2] * dt), axis=1)
     means = jnp.concatenate([out[:, :2], (mean[2] + jnp.cumsum(turn))[:, None]], axis=1)
-    covs = out[:, np.array([2, 3, 4, 3, 5, 6, 4, 6, 7])]
-    return Belief(means, covs.reshape(us.shape[0], 3, 3))
+    entries = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
+    return tuple(
+        Belief(means, out[:, 2 + 6 * i + entries].reshape(us.shape[0], 3, 3))
+        for i in range(len(Rs))
+    )

@@ -322,23 +322,32 @@ class Scores(NamedTuple):
     progress: Float[Array, " C"]
 
 
+def _controls(steer, lengths, scenario: Scenario, config: PlannerConfig):
+    """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` over the horizon."""
+    r = scenario.turning_radius
+    return rs.controls((steer, lengths), r, scenario.v_max, config.dt, config.horizon)
+
+
 def predict(b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig):
     """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` and its N predicted beliefs."""
-    r = scenario.turning_radius
-    us = rs.controls((steer, lengths), r, scenario.v_max, config.dt, config.horizon)
+    us = _controls(steer, lengths, scenario, config)
     return us, belief_lib.rollout(b, us, config.dt, scenario.Q, config.model, scenario.noise_model)
 
 
-def horizon_risk(b: Belief, us, bs: Belief, scenario: Scenario, config: PlannerConfig):
+def horizon_risk(
+    b: Belief, us, bs: Belief, scenario: Scenario, config: PlannerConfig, updated=None
+):
     """The collision bound of controls ``us`` with predicted beliefs ``bs`` from ``b``.
 
     Under ``config.risk_updates`` the beliefs are those with the expected updates instead
-    (same means, the posterior covariances), computed here.
+    (same means, the posterior covariances): ``updated`` when given, else computed here.
     """
     if config.risk_updates:
-        bs = belief_lib.rollout(
-            b, us, config.dt, scenario.Q, config.model, scenario.noise_model, R=scenario.R
-        )
+        bs = updated
+        if bs is None:
+            bs = belief_lib.rollout(
+                b, us, config.dt, scenario.Q, config.model, scenario.noise_model, R=scenario.R
+            )
     return risk_lib.collision_bound(
         b, us, config.dt, scenario, config.model, config.risk_substeps, beliefs=bs
     )
@@ -377,13 +386,18 @@ def score_path(
     select without them); ``table`` is the cost-to-go of ``progress`` (``cost_to_go="lattice"``).
     """
     params = reward_params(scenario, config.k_sigma)
-    us, bs = predict(b, steer, lengths, scenario, config)
+    if with_risk and config.risk_updates:  # one scan for both covariances
+        us = _controls(steer, lengths, scenario, config)
+        args = (config.dt, scenario.Q, config.model, scenario.noise_model, scenario.R)
+        bs, updated = belief_lib.rollout_pair(b, us, *args)
+    else:
+        (us, bs), updated = predict(b, steer, lengths, scenario, config), None
     value = reward_lib.reward(bs.mean, bs.cov, params, config.ellipse)
     margin = reward_lib.obstacle_margin(bs.mean, bs.cov, params, config.ellipse)
     dist = jnp.linalg.norm(bs.mean[-1, :2] - scenario.goal[:2])
     length = jnp.sum(jnp.abs(lengths))
     if with_risk:
-        risk = horizon_risk(b, us, bs, scenario, config)
+        risk = horizon_risk(b, us, bs, scenario, config, updated)
         prog = progress(length, bs, scenario, config, table)
     else:
         risk = prog = jnp.zeros((), value.dtype)
@@ -422,10 +436,28 @@ def _select_sequential(feasible, s: Scores, offsets) -> Int[Array, ""]:
     return jnp.where(feasible[up] & (offsets[up] == 0), up, _lexmin(both, s.distance, s.length))
 
 
-def _stop_controls(horizon: int, dtype) -> Float[Array, "N P 3"]:
-    """Zero velocity for the whole horizon, in the (N, 7, 3) piece layout."""
-    us = jnp.zeros((horizon, cand.NUM_SEGMENTS + 1, 3), dtype)
-    return us.at[:, -1, 2].set(1)
+def _candidates(b: Belief, scenario: Scenario, config: PlannerConfig, table=None):
+    """Candidates of ``config`` from ``b`` and the reference path (the Reeds-Shepp optimum)."""
+    r = scenario.turning_radius
+    step = cand.grid_step(scenario.omega_max, config.num_durations, config.first_arc_span)
+    if config.rule == "sequential":
+        paths, totals = rs.all_paths(b.mean, scenario.goal, r)
+        reference = cand.shortest_of(paths, totals)
+        cs = cand.word_variants(
+            paths, totals, scenario.v_max, config.num_durations, step, reference.word[None]
+        )
+        return cs, reference
+    return cand.generate(
+        b.mean,
+        scenario.goal,
+        r,
+        scenario.v_max,
+        config.num_durations,
+        step,
+        config.families,
+        table,
+        config.horizon * config.dt,
+    )
 
 
 def evaluate_core(
@@ -436,27 +468,20 @@ def evaluate_core(
     table: ctg.CostToGo | None = None,
 ):
     """Candidates of ``config`` from ``b``, their :class:`Scores`, and the reference path."""
-    r = scenario.turning_radius
-    step = cand.grid_step(scenario.omega_max, config.num_durations, config.first_arc_span)
-    if config.rule == "sequential":
-        paths, totals = rs.all_paths(b.mean, scenario.goal, r)
-        reference = cand.shortest_of(paths, totals)
-        cs = cand.word_variants(
-            paths, totals, scenario.v_max, config.num_durations, step, reference.word[None]
-        )
-    else:
-        cs, reference = cand.generate(
-            b.mean,
-            scenario.goal,
-            r,
-            scenario.v_max,
-            config.num_durations,
-            step,
-            config.families,
-            table,
-            config.horizon * config.dt,
-        )
+    cs, reference = _candidates(b, scenario, config, table)
     return cs, score(b, cs.path, scenario, config, with_risk, table), reference
+
+
+def _with_standstill(paths: rs.Path) -> rs.Path:
+    """``paths`` and, last, standing still: every length 0, which :func:`rs.controls` turns
+    into zero velocity for the whole horizon."""
+    still = jax.tree.map(lambda a: jnp.zeros_like(a[:1]), paths)
+    return jax.tree.map(lambda a, z: jnp.concatenate([a, z]), paths, still)
+
+
+def _split_last(tree):
+    """(every row but the last, the last row) of a batched pytree."""
+    return jax.tree.map(lambda a: a[:-1], tree), jax.tree.map(lambda a: a[-1], tree)
 
 
 def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
@@ -485,15 +510,20 @@ def plan_core(
     """
     dtype = b.mean.dtype
     chance = config.rule == "chance"
-    cs, s, reference = evaluate_core(b, scenario, config, with_risk=chance, table=table)
-    stop_us = _stop_controls(config.horizon, dtype)
-    stop_bs = belief_lib.rollout(
-        b, stop_us, config.dt, scenario.Q, config.model, scenario.noise_model
-    )
-    stop_risk = horizon_risk(b, stop_us, stop_bs, scenario, config)
+    cs, reference = _candidates(b, scenario, config, table)
+    # Standing still is the path of zero lengths. Rule "chance" scores it as one more
+    # candidate (one program for both; its risk enters the selection); the reward rules,
+    # whose scoring is light, score it apart (appended, it made their decision 2x slower).
+    if chance:
+        s, still = _split_last(score(b, _with_standstill(cs.path), scenario, config, True, table))
+    else:
+        s = score(b, cs.path, scenario, config, False, table)
+        zero = jax.tree.map(lambda a: jnp.zeros_like(a[0]), cs.path)
+        still = score_path(b, zero.steer, zero.lengths, scenario, config, False, table)
+    stop_us, stop_bs = still.controls, still.beliefs
     if chance:
         index, feasible, any_feasible, stop_fallback, wait = _select_chance(
-            cs, s, stop_risk, config
+            cs, s, still.risk, config
         )
     else:
         feasible = cs.valid & (s.reward >= 0)
@@ -519,8 +549,7 @@ def plan_core(
     # beliefs, reward and risk are then those of standing still.
     at_goal = jnp.sum((b.mean[:2] - scenario.goal[:2]) ** 2) <= scenario.goal_eps
     stop = at_goal | stop_fallback
-    params = reward_params(scenario, config.k_sigma)
-    stop_reward = reward_lib.reward(stop_bs.mean, stop_bs.cov, params, config.ellipse)
+    stop_reward = still.reward
     is_reference = (
         (chosen.family == 0) & (chosen.offset == 0) & (chosen.path.word == reference.word)
     )
@@ -538,10 +567,11 @@ def plan_core(
     def choose(a, b_):
         return jnp.where(stop, a, b_)
 
-    chosen_risk = chosen_scores.risk
-    if not chance:
-        chosen_risk = horizon_risk(
-            b, chosen_scores.controls, chosen_scores.beliefs, scenario, config
+    stop_risk, chosen_risk = still.risk, chosen_scores.risk
+    if not chance:  # the reward rules score without risk: bound the two sequences needed
+        pair = jax.tree.map(lambda a, z: jnp.stack([a, z]), chosen_scores, still)
+        chosen_risk, stop_risk = jax.vmap(lambda us, bs: horizon_risk(b, us, bs, scenario, config))(
+            pair.controls, pair.beliefs
         )
     decision = Decision(
         controls=choose(stop_us, chosen_scores.controls),

@@ -47,8 +47,9 @@ second solution of each ``C|C|C`` word. Every row needs only the polar coordinat
 four vectors between the start's and the goal's turning-circle centres (``LL``, ``LR``,
 ``RR``, ``RL``), mirrored or seen from the goal, and a few terms of its length: 4 + 12
 ``atan2`` per (start, goal) in all. ``distance`` runs the rows on scalars and takes their
-elementwise minimum (one fused vectorised loop when batched); ``all_paths`` runs them
-vectorised over rows; ``shortest`` finds the shortest row, then evaluates it alone.
+elementwise minimum (one fused vectorised loop when batched); ``all_paths`` evaluates each
+base formula once, on the stack of the rows that use it; ``shortest`` finds the shortest
+row, then evaluates it alone.
 ``atan2``, ``sin`` and ``cos`` are written in plain arithmetic (XLA's CPU versions are scalar
 library calls, and XLA recomputes them in every fusion that reads them), within 2 ulp.
 
@@ -608,6 +609,54 @@ def _row_table() -> dict[str, np.ndarray]:
 _ROW = _row_table()
 
 
+def _col(values, like):
+    """A static per-row column ``values`` (n,), shaped to broadcast against (n, *like.shape)
+    and, unless boolean, of ``like``'s dtype (a float64 column would promote float32 work)."""
+    col = np.asarray(values).reshape((-1,) + (1,) * jnp.ndim(like))
+    return col if col.dtype == bool else col.astype(like.dtype)
+
+
+# Rows grouped by base formula, in the order of _FORMULAS, and where each lands in _ROWS.
+_GROUPS = [(name, [k for k, row in enumerate(_ROWS) if row[0] == name]) for name in _FORMULAS]
+_ROW_ORDER = np.argsort(np.concatenate([rows for _n, rows in _GROUPS]))
+
+
+def _group(g: _Goal, name: str, rows: list[int]):
+    """One base formula on the stack of its rows (n, *batch): lengths (n, 5) and totals.
+
+    ``lengths`` are signed and in the word's own order (backward rows reversed), in units of
+    r, 0-padded; ``totals`` sum the row's |lengths| (+inf where infeasible).
+    """
+    kind = "A" if name in _A_TYPE else "B"
+    back, sign, th_sign, th_off, ph_sign = zip(
+        *(_transform(_ROWS[k][1]) for k in rows), strict=True
+    )
+    keys = [_SOURCE[(kind, b, "M" in _ROWS[k][1])] for b, k in zip(back, rows, strict=True)]
+    v = _Vec(*(jnp.stack([getattr(g.vec[key], f) for key in keys]) for f in _Vec._fields))
+    p = {f: jnp.stack([g.per[key][f] for key in keys]) for f in g.per[keys[0]]}
+    back = _col(back, g.phi)
+    th0 = jnp.where(back, g.phi - v.theta, v.theta)
+    th = jnp.where(v.small, 0, _col(th_sign, g.phi) * th0 + _col(th_off, g.phi))
+    lens, ok = _formula(name, th, _col(ph_sign, g.phi) * g.phi, v, p, g.tol_a)
+    totals = jnp.where(ok, sum(jnp.abs(a) for a in lens), jnp.inf)
+    forward = jnp.stack(lens, axis=1)
+    ordered = jnp.where(back[:, None], forward[:, ::-1], forward) * _col(sign, g.phi)[:, None]
+    pad = [(0, 0), (0, NUM_SEGMENTS - len(lens))] + [(0, 0)] * jnp.ndim(g.phi)
+    return jnp.pad(ordered, pad), totals
+
+
+def _rows(g: _Goal):
+    """Every row (52): signed lengths (52, 5, *batch) in units of r, and totals (52, *batch).
+
+    Each base formula is evaluated once, on the stack of its rows: 9 formula evaluations
+    in the program instead of 52 (a vmap of one row over all rows would evaluate all 9
+    formulas on every row: 25x slower when batched).
+    """
+    lengths, totals = zip(*(_group(g, name, rows) for name, rows in _GROUPS), strict=True)
+    order = jnp.asarray(_ROW_ORDER)
+    return jnp.concatenate(lengths)[order], jnp.concatenate(totals)[order]
+
+
 def _min_total(g: _Goal):
     """Shortest total over all rows, in units of r, row by row on scalars.
 
@@ -676,8 +725,8 @@ def _row_path(g: _Goal, k):
 def _word_paths(start, goal, turning_radius):
     """All 48 words: ``(lengths (48, 5) world units, totals (48,))``."""
     g = _materialised(_prepare(start, goal, turning_radius))
-    lengths, feasible = jax.vmap(lambda k: _row_path(g, k))(jnp.arange(len(_ROWS)))
-    totals = jnp.where(feasible, jnp.sum(jnp.abs(lengths), axis=1), jnp.inf)
+    lengths, row_totals = _rows(g)
+    totals = jnp.where(row_totals < jnp.inf, jnp.sum(jnp.abs(lengths), axis=1), jnp.inf)
     # C|C|C: the shorter of the direct and the backward solution.
     d, b = _ROW_WORD[NUM_WORDS:], np.arange(NUM_WORDS, len(_ROWS))
     better = totals[b] < totals[d]

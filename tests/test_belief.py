@@ -132,6 +132,28 @@ def test_rollout_equals_repeated_predict(model, pieces):
 
 
 @pytest.mark.parametrize("model", MODELS)
+def test_rollout_pair_is_both_rollouts_bit_for_bit(model):
+    """One scan for the open-loop and the expected-update covariances: each equals its own
+    rollout exactly, and the updated track equals predict-then-update step by step."""
+    rng = np.random.default_rng(8)
+    b = _random_belief(rng)
+    us = jnp.stack([_random_control(rng, True) for _ in range(5)])
+    Q, R = jnp.asarray(_random_cov(rng, 2, 0.1)), jnp.asarray(_random_cov(rng, 3, 0.05))
+    bs, ups = belief.rollout_pair(b, us, 0.6, Q, model, "proportional", R)
+    ref = belief.rollout(b, us, 0.6, Q, model, "proportional")
+    ref_up = belief.rollout(b, us, 0.6, Q, model, "proportional", R=R)
+    for got, want in ((bs, ref), (ups, ref_up)):
+        assert np.array_equal(got.mean, want.mean) and np.array_equal(got.cov, want.cov)
+    for k in range(5):
+        b = belief.predict(b, us[k], 0.6, Q, model=model, noise="proportional")
+        b = belief.update(b, b.mean, R)  # the expected measurement: the predicted mean
+        assert_close(ups.cov[k], b.cov)
+    assert np.all(
+        np.linalg.eigvalsh(np.asarray(ups.cov)) < np.linalg.eigvalsh(np.asarray(bs.cov)) + 1e-15
+    )
+
+
+@pytest.mark.parametrize("model", MODELS)
 def test_rollout_gradient_matches_finite_differences(model):
     """What refinement differentiates: predicted covariance and mean w.r.t. the pieces
     (speeds, turn rates incl. ω = 0 exactly, and the fractions that place a boundary)."""
