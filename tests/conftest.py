@@ -44,7 +44,13 @@ def _release_compiled_programs():
 
 
 def pytest_collection_finish(session):
-    """Start executing the notebooks in the background when their tests are collected."""
+    """Start executing the notebooks in the background when their tests are collected.
+
+    Not in a pytest-xdist worker: every worker collects every test, and only the one that
+    is handed test_notebooks.py should run them (its fixture starts them there).
+    """
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
     if any(item.path.name == "test_notebooks.py" for item in session.items):
         from pathlib import Path
 
