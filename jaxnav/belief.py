@@ -515,6 +515,8 @@ def rollout_pair(
     >>> bool((bs.mean == ups.mean).all()), bool((ups.cov[-1, 1, 1] < bs.cov[-1, 1, 1]))
     (True, True)
     """
+    if R is None:
+        raise ValueError("R: rollout_pair needs the sensor noise covariance (3, 3), got None")
     return _rollout(b, us, dt, Q, model, noise, (None, R))
 
 

@@ -472,11 +472,10 @@ def evaluate_core(
     return cs, score(b, cs.path, scenario, config, with_risk, table), reference
 
 
-def _with_standstill(paths: rs.Path) -> rs.Path:
-    """``paths`` and, last, standing still: every length 0, which :func:`rs.controls` turns
-    into zero velocity for the whole horizon."""
-    still = jax.tree.map(lambda a: jnp.zeros_like(a[:1]), paths)
-    return jax.tree.map(lambda a, z: jnp.concatenate([a, z]), paths, still)
+def _standstill(paths: rs.Path) -> rs.Path:
+    """The path of standing still in the layout of ``paths``: every length 0, which
+    :func:`rs.controls` turns into zero velocity for the whole horizon."""
+    return jax.tree.map(lambda a: jnp.zeros_like(a[0]), paths)
 
 
 def _split_last(tree):
@@ -514,11 +513,12 @@ def plan_core(
     # Standing still is the path of zero lengths. Rule "chance" scores it as one more
     # candidate (one program for both; its risk enters the selection); the reward rules,
     # whose scoring is light, score it apart (appended, it made their decision 2x slower).
+    zero = _standstill(cs.path)
     if chance:
-        s, still = _split_last(score(b, _with_standstill(cs.path), scenario, config, True, table))
+        paths = jax.tree.map(lambda a, z: jnp.concatenate([a, z[None]]), cs.path, zero)
+        s, still = _split_last(score(b, paths, scenario, config, True, table))
     else:
         s = score(b, cs.path, scenario, config, False, table)
-        zero = jax.tree.map(lambda a: jnp.zeros_like(a[0]), cs.path)
         still = score_path(b, zero.steer, zero.lengths, scenario, config, False, table)
     stop_us, stop_bs = still.controls, still.beliefs
     if chance:

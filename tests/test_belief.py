@@ -151,6 +151,10 @@ def test_rollout_pair_is_both_rollouts_bit_for_bit(model):
     assert np.all(
         np.linalg.eigvalsh(np.asarray(ups.cov)) < np.linalg.eigvalsh(np.asarray(bs.cov)) + 1e-15
     )
+    with pytest.raises(ValueError, match="R: rollout_pair needs"):
+        belief.rollout_pair(b, us, 0.6, Q, model, "additive", None)
+    with pytest.raises(ValueError, match="R: expected shape"):
+        belief.rollout_pair(b, us, 0.6, Q, model, "additive", jnp.eye(2))
 
 
 @pytest.mark.parametrize("model", MODELS)
