@@ -74,7 +74,9 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
     table = planner.resolve_table(s, config, None, jnp.float32)
     key = jax.random.key(0)
     t_c = compile_seconds(
-        closed_loop._simulate_jit, key, s.traced(), config, max_steps, True, table
+        closed_loop._simulate_jit,
+        *(key, s.traced(), config, max_steps, True, table),
+        closed_loop._history_size(max_steps),
     )
     jaxnav.simulate(key, s, config, max_steps=max_steps)
     t_r = median_seconds(lambda: jaxnav.simulate(key, s, config, max_steps=max_steps), repeats)
@@ -235,6 +237,7 @@ def bench_plan(repeats: int = 7) -> None:
 
     import jaxnav
     from jaxnav import baseline, mppi, planner
+    from jaxnav.status import Status
 
     s = jaxnav.scenarios.load("paper-fig4b").with_uncertainty(0.2)
     print(f"scenario {s.name} at σ = 0.2: {s.obstacles.shape[0]} obstacle points")
@@ -262,7 +265,7 @@ def bench_plan(repeats: int = 7) -> None:
         print(
             f"{key:>22}: {t * 1e3:7.1f} ms per decision, {count:,} candidates,"
             f" {count / t / 1e6:6.2f} M candidates/s, compile {t_compile:.1f} s"
-            f" (status {planner.STATUS_NAMES[int(d.status)]}, risk {float(d.risk):.3g})"
+            f" (status {Status(int(d.status)).label}, risk {float(d.risk):.3g})"
         )
     for g in (128, 1024):
         default_key = "default float32" if g == 128 else f"chance G={g} float32"
@@ -331,7 +334,9 @@ def bench_simulate(max_steps: int = 30) -> None:
         keys = jax.random.split(jax.random.key(0), episodes)
         table = planner.resolve_table(s, config, None, s.start.dtype)
         t_compile = compile_seconds(
-            closed_loop._simulate_many_jit, keys, s.traced(), config, max_steps, True, table
+            closed_loop._simulate_many_jit,
+            *(keys, s.traced(), config, max_steps, True, table),
+            closed_loop._history_size(max_steps),
         )
         t0 = time.perf_counter()
         eps = jax.block_until_ready(jaxnav.simulate_many(keys, s, config, max_steps=max_steps))

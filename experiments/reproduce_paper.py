@@ -24,11 +24,10 @@ import matplotlib.pyplot as plt
 import jaxnav
 from jaxnav import analysis, plotting
 from jaxnav import reeds_shepp as rs
-from jaxnav.closed_loop import OUTCOME_NAMES
-from jaxnav.planner import STATUS_NAMES
+from jaxnav.status import Outcome, Status
 
 CONFIG = jaxnav.PlannerConfig(rule="sequential", num_durations=1024)
-MAX_STEPS = 60
+MAX_STEPS = jaxnav.closed_loop.DEFAULT_MAX_STEPS
 WALL_X, ROW_SPACING = 10.9, 0.31  # the middle column of the Fig. 4 wall, its row spacing
 
 
@@ -64,7 +63,7 @@ def first_decision_figures(out: Path) -> list[str]:
     fig.savefig(out / "fig3.png", dpi=120)
     plt.close("all")
     return [
-        f"paper-fig2 first decision: {STATUS_NAMES[int(d.status)]}, first arc "
+        f"paper-fig2 first decision: {Status(int(d.status)).label}, first arc "
         f"{float(d.reference_first_arc):.3f} s -> {float(d.first_arc):.3f} s "
         f"(planner's first steer {int(d.reference.steer[0]):+d})"
     ]
@@ -73,13 +72,13 @@ def first_decision_figures(out: Path) -> list[str]:
 def episode_figure(out: Path, s, ep, file: str, index: int, why: str) -> str:
     """Draw episode ``index`` of a Monte Carlo batch on its map; a line describing it."""
     m = ep.metrics
-    outcome = OUTCOME_NAMES[int(m.outcome)]
+    outcome = Outcome(int(m.outcome)).label
     fig, ax = _map_axes(s, f"{s.name} (run {index}, {why}): {outcome}")
     plotting.plot_episode(ax, ep, label="decision path")
     ax.legend(loc="best", fontsize=7)
     fig.savefig(out / file, dpi=120)
     plt.close(fig)
-    statuses = [STATUS_NAMES[int(x)] for x in ep.statuses[: int(m.steps) + 1]]
+    statuses = [Status(int(x)).label for x in ep.statuses[: int(m.steps) + 1]]
     return (
         f"{s.name} run {index} ({why}): {outcome} in {int(m.steps)} steps, "
         f"cusps {int(m.cusps)}, min clearance {float(m.min_clearance):.3f}; "

@@ -4,7 +4,7 @@ The modules follow the data flow of one decision: :mod:`~jaxnav.scenarios` (the 
 :mod:`~jaxnav.costtogo` (the map's cost-to-go, once per map) -> :mod:`~jaxnav.reeds_shepp`
 (time-optimal paths) -> :mod:`~jaxnav.candidates` (first-arc
 variants) -> :mod:`~jaxnav.belief` (EKF prediction, over :mod:`~jaxnav.dynamics`) ->
-:mod:`~jaxnav.reward` (paper eq. 13) -> :mod:`~jaxnav.planner` (selection), or the
+:mod:`~jaxnav.reward` (eq. 13 of ``docs/method.md``) -> :mod:`~jaxnav.planner` (selection), or the
 sampling baseline :mod:`~jaxnav.mppi`; then the loop, :mod:`~jaxnav.closed_loop`, and
 experiments over it, :mod:`~jaxnav.sweep`. Figures live in :mod:`jaxnav.plotting` and the
 command line in :mod:`jaxnav.cli` (neither imported here).
@@ -23,6 +23,7 @@ from jaxnav import (
     refine,
     reward,
     scenarios,
+    status,
     sweep,
 )
 from jaxnav.belief import Belief
@@ -54,5 +55,6 @@ __all__ = [
     "scenarios",
     "simulate",
     "simulate_many",
+    "status",
     "sweep",
 ]

@@ -13,6 +13,12 @@ import numpy as np
 from jaxnav.closed_loop import Episode
 from jaxnav.scenarios import Scenario
 
+__all__ = [
+    "column_gaps",
+    "crossing_y",
+    "passage_taken",
+]
+
 
 def crossing_y(poses, x: float) -> float:
     """y where the polyline through ``poses`` (K, ≥2) first crosses x = ``x`` left to right.

@@ -3,7 +3,7 @@
 This is jaxnav's reference for behaviour and its speed baseline. It shares no numerics with
 the JAX modules (only the Reeds-Shepp optimum, the paper's ``NonholonomicSequence``, comes
 from :mod:`jaxnav.reeds_shepp`): the EKF prediction, the control sampling and the reward are
-written again here, sequentially and plainly, following the equations of ``PAPER.md``.
+written again here, sequentially and plainly, following the equations of ``docs/method.md``.
 
 Algorithm 1 (one decision)::
 
@@ -28,6 +28,17 @@ import numpy as np
 
 from jaxnav import candidates as cand
 from jaxnav import reeds_shepp as rs
+
+__all__ = [
+    "BaselineDecision",
+    "arc_piece",
+    "controls",
+    "decide",
+    "euler_piece",
+    "predict",
+    "reward",
+    "score_path",
+]
 
 _GEAR0 = {name: 1 if name[1] == "+" else -1 for name in rs.WORDS}
 
@@ -153,6 +164,37 @@ def reward(means, covs, goal, eps, obstacles, rho, k_sigma):
     return total
 
 
+def score_path(mean, cov, steer, lengths, scenario, config) -> tuple[float, float, float]:
+    """``(reward, distance, length)`` of ONE path from belief ``(mean, cov)``: the reward (13)
+    of its N predicted beliefs, the last predicted mean's distance to the goal position,
+    and the path's length (what the paper's rules select on).
+
+    >>> import jaxnav
+    >>> s = jaxnav.scenarios.load("paper-fig4a")
+    >>> p = rs.shortest(s.start, s.goal, s.turning_radius)
+    >>> value, dist, length = score_path(s.start, s.start_cov, p.steer, p.lengths, s,
+    ...                                  jaxnav.PlannerConfig(rule="paper"))
+    >>> value >= 0, dist < length
+    (True, True)
+    """
+    m, P = np.asarray(mean, float), np.asarray(cov, float)
+    goal = np.asarray(scenario.goal, float)
+    r, v_max = float(scenario.turning_radius), float(scenario.v_max)
+    Q = np.asarray(scenario.Q, float)
+    rho = np.asarray(scenario.obstacle_radii, float) + float(scenario.vehicle_radius)
+    ells = np.asarray(lengths, float)
+    means, covs = [], []
+    for pieces in controls(np.asarray(steer), ells, r, v_max, config.dt, config.horizon):
+        m, P = predict(m, P, pieces, config.dt, Q, config.model, scenario.noise_model)
+        means.append(m)
+        covs.append(P)
+    obstacles = np.asarray(scenario.obstacles, float)
+    eps = float(scenario.goal_eps)
+    value = reward(means, covs, goal, eps, obstacles, rho, config.k_sigma)
+    dist = math.hypot(means[-1][0] - goal[0], means[-1][1] - goal[1])
+    return value, dist, float(np.sum(np.abs(ells)))
+
+
 def decide(mean, cov, scenario, config) -> BaselineDecision:
     """Algorithm 1 for one decision from belief ``(mean, cov)`` in ``scenario``.
 
@@ -176,9 +218,6 @@ def decide(mean, cov, scenario, config) -> BaselineDecision:
     mean, cov = np.asarray(mean, float), np.asarray(cov, float)
     goal = np.asarray(scenario.goal, float)
     r, v_max = float(scenario.turning_radius), float(scenario.v_max)
-    Q = np.asarray(scenario.Q, float)
-    obstacles = np.asarray(scenario.obstacles, float)
-    rho = np.asarray(scenario.obstacle_radii, float) + float(scenario.vehicle_radius)
     step = cand.grid_step(float(scenario.omega_max), config.num_durations, config.first_arc_span)
     ref = rs.shortest(mean, goal, r)
     steer, lengths = np.asarray(ref.steer), np.asarray(ref.lengths, float)
@@ -190,14 +229,7 @@ def decide(mean, cov, scenario, config) -> BaselineDecision:
         evaluations += 1
         ells = lengths.copy()
         ells[0] = gear * v_max * (tau0 + k * step)
-        m, P, means, covs = mean, cov, [], []
-        for pieces in controls(steer, ells, r, v_max, config.dt, config.horizon):
-            m, P = predict(m, P, pieces, config.dt, Q, config.model, scenario.noise_model)
-            means.append(m)
-            covs.append(P)
-        value = reward(means, covs, goal, float(scenario.goal_eps), obstacles, rho, config.k_sigma)
-        dist = math.hypot(means[-1][0] - goal[0], means[-1][1] - goal[1])
-        return value, dist, float(np.sum(np.abs(ells))), ells
+        return (*score_path(mean, cov, steer, ells, scenario, config), ells)
 
     def result(k, found):
         value, _, _, ells = evaluate(k)

@@ -1,13 +1,14 @@
-"""Gaussian belief of the vehicle and its EKF prediction and update (paper eqs. 7–12).
+"""Gaussian belief of the vehicle and its EKF prediction and update (``docs/method.md`` §3.1).
 
 A belief is ``Belief(mean, cov)``: the state estimate ``x̂ = (x [m], y [m], θ [rad])`` and its
 covariance ``P`` (3, 3) in the matching units. Batched beliefs just have leading axes.
 
 * ``predict`` (eqs. 7–8): ``x̂⁻ = f(x̂, u, 0)``, ``P⁻ = F P Fᵀ + G Q Gᵀ`` with the closed-form
   Jacobians of ``jaxnav.dynamics`` (``"arc"`` or the paper's ``"euler"`` step).
-* ``update`` (eq. 10): ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹`` by a Cholesky solve,
+* ``update`` (eqs. 10–11): ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹`` by a Cholesky solve,
   ``x̂ = x̂⁻ + K (z − H x̂⁻)``, ``P = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` (Joseph form).
-* ``rollout`` (eq. 12): N predictions with no update, by ``lax.scan``.
+* ``rollout`` (eq. 12, read open loop: ``docs/method.md`` §3.2a): N predictions with no
+  update, by ``lax.scan``.
 
 These three are written for ONE belief (batch with ``jax.vmap``), are jit-safe, and run in
 the belief's dtype (``mean.dtype``): controls, ``dt``, ``Q``, ``z``, ``R``, ``H`` are cast to
@@ -33,6 +34,7 @@ from jax import lax
 from jax.scipy.linalg import cho_factor, cho_solve
 from jaxtyping import Array, ArrayLike, Float
 
+from jaxnav import _step_terms as st
 from jaxnav import dynamics
 from jaxnav.dynamics import check_dt
 
@@ -293,11 +295,11 @@ def predict(
     dtype = _dtype(b)
     if jnp.shape(b.mean) != (3,):
         raise ValueError(f"mean: expected shape (3,) (vmap for batches), got {jnp.shape(b.mean)}")
-    x, t = dynamics._terms(jnp.asarray(b.mean, dtype), u, dt, model, noise)
+    x, t = st.terms(jnp.asarray(b.mean, dtype), u, dt, model, noise)
     P = _cov_entries(jnp.asarray(b.cov, dtype))
     n00, n01, n02, n11, n12, n22 = _cov_step(P, t, _q_entries(jnp.asarray(Q, dtype)))
     cov = jnp.stack([n00, n01, n02, n01, n11, n12, n02, n12, n22]).reshape(3, 3)
-    return Belief(dynamics._mean(x, t), cov)
+    return Belief(st.mean_after(x, t), cov)
 
 
 def predict_within(
@@ -328,7 +330,7 @@ def predict_within(
         raise ValueError(f"pieces: expected shape (P, 3), got {pieces.shape}")
     mean = jnp.asarray(b.mean, dtype)
     dt = jnp.asarray(dt, dtype)
-    t = dynamics._terms_at(
+    t = st.terms_at(
         jnp.cos(mean[2]), jnp.sin(mean[2]), pieces, dt, jnp.asarray(levels, dtype), model, noise
     )
     P = _cov_entries(jnp.asarray(b.cov, dtype))
@@ -358,8 +360,8 @@ def _q_entries(Q: Array) -> tuple[Array, Array, Array]:
     return Q[0, 0], 0.5 * (Q[0, 1] + Q[1, 0]), Q[1, 1]
 
 
-def _cov_step(P: tuple, t: dynamics._Terms, q: tuple) -> tuple[Array, ...]:
-    """``F P Fᵀ + G Q Gᵀ`` on the six distinct entries, F and G as in ``dynamics._Terms``."""
+def _cov_step(P: tuple, t: st.Terms, q: tuple) -> tuple[Array, ...]:
+    """``F P Fᵀ + G Q Gᵀ`` on the six distinct entries, F and G as in ``_step_terms.Terms``."""
     p00, p01, p02, p11, p12, p22 = P
     q00, q01, q11 = q
     a, b = -t.DY, t.DX
@@ -390,12 +392,13 @@ def update(
     R: Float[ArrayLike, "m m"],
     H: Float[ArrayLike, "m 3"] | None = None,
 ) -> Belief:
-    """EKF measurement update (paper eq. 10) for a linear observation ``z = H x + v_z``.
+    """EKF measurement update (paper eqs. 10–11) for a linear observation ``z = H x + v_z``.
 
     ``S = H P Hᵀ + R``; ``K = P Hᵀ S⁻¹`` by a Cholesky solve (no inverse);
     ``x̂ = x̂⁻ + K (z − H x̂⁻)``; ``P = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` (Joseph form, PD for
-    any gain), symmetrised. Headings in ``z − H x̂⁻`` are not wrapped: keep the observed
-    heading continuous with the estimate.
+    any gain), symmetrised. A component of ``z − H x̂⁻`` whose row of ``H`` is ``(0, 0, 1)``
+    (a direct heading reading) is wrapped into [−π, π], so that a measured heading may be
+    given in any turn (unchanged when it is already within π of the estimate).
 
     Args:
         b: predicted belief.
@@ -432,12 +435,20 @@ def update(
         raise ValueError(f"R: expected shape ({dim}, {dim}), got {R.shape}")
     PHt = P @ H.T  # (3, m)
     S = H @ PHt + R
-    S = 0.5 * (S + S.T)
+    S = _symmetric(S)
     K = cho_solve(cho_factor(S, lower=True), PHt.T).T  # S symmetric: K = (S⁻¹ H P)ᵀ
-    mean = m + K @ (z - H @ m)
+    innovation = z - H @ m
+    heading = (H[:, 0] == 0) & (H[:, 1] == 0) & (H[:, 2] == 1)
+    turns = jnp.round(innovation / (2 * np.pi))  # 0 within π: then exactly unchanged
+    mean = m + K @ jnp.where(heading, innovation - 2 * np.pi * turns, innovation)
     IKH = eye3 - K @ H
     cov = IKH @ P @ IKH.T + K @ R @ K.T
-    return Belief(mean, 0.5 * (cov + cov.T))
+    return Belief(mean, _symmetric(cov))
+
+
+def _symmetric(M: Array) -> Array:
+    """``(M + Mᵀ) / 2``: the symmetric part, against rounding's asymmetry."""
+    return 0.5 * (M + M.T)
 
 
 def _expected_update(P: tuple, R: Array) -> tuple[Array, ...]:
@@ -446,11 +457,11 @@ def _expected_update(P: tuple, R: Array) -> tuple[Array, ...]:
     M = jnp.stack(
         [jnp.stack([p00, p01, p02]), jnp.stack([p01, p11, p12]), jnp.stack([p02, p12, p22])]
     )
-    S = 0.5 * (M + R + (M + R).T)
+    S = _symmetric(M + R)
     K = cho_solve(cho_factor(S, lower=True), M).T  # P S⁻¹ (M, S symmetric)
     IK = jnp.eye(3, dtype=M.dtype) - K
     C = IK @ M @ IK.T + K @ R @ K.T
-    C = 0.5 * (C + C.T)
+    C = _symmetric(C)
     return C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2]
 
 
@@ -463,7 +474,7 @@ def rollout(
     noise: str = "additive",
     R: Float[ArrayLike, "3 3"] | None = None,
 ) -> Belief:
-    """N-step open-loop belief prediction (paper eq. 12): ``predict`` N times, no update.
+    """N-step belief prediction (eq. 12 read open loop, ``docs/method.md`` §3.2a): no update.
 
     With ``R``, each step instead ends with the *expected* update of an absolute pose
     sensor of noise ``R`` (the measurement equal to the predicted mean, so the means are
@@ -559,7 +570,7 @@ def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple) -> tuple[B
     # (experiments/bench.py belief): each of these choices gained 20 % or more.
     # Pieces enter as P separate (N,) arrays (contiguous per piece once batched), restacked
     # in the body.
-    trig = dynamics._trig(pieces, dt, model, noise)  # fields (N, P)
+    trig = st.trig(pieces, dt, model, noise)  # fields (N, P)
     if plain:
         xs = trig._replace(tau=None)
     else:
@@ -571,7 +582,7 @@ def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple) -> tuple[B
             tr = tr._replace(tau=jnp.broadcast_to(dt, tr.v.shape))
         else:
             tr = jax.tree.map(lambda *a: jnp.stack(a, axis=-1), *tr)
-        t = dynamics._advance(cs, sn, dynamics._control(tr, model))
+        t = st.advance(cs, sn, st.control(tr, model))
         Ps = tuple(_cov_step(P, t, q) for P in Ps)
         Ps = tuple(P if R is None else _expected_update(P, R) for P, R in zip(Ps, Rs, strict=True))
         x, y = x + t.DX, y + t.DY

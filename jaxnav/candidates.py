@@ -34,6 +34,20 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
 
+__all__ = [
+    "FAMILIES",
+    "NUM_SEGMENTS",
+    "Candidates",
+    "arc_then_shortest",
+    "concat",
+    "first_arcs",
+    "generate",
+    "grid_step",
+    "lattice_tails",
+    "shortest_of",
+    "word_variants",
+]
+
 FAMILIES = ("words", "arc", "lattice")
 """Candidate families, by index (``Candidates.family``)."""
 

@@ -23,6 +23,13 @@ from pathlib import Path
 import jax
 
 from jaxnav import scenarios, sweep
+from jaxnav.closed_loop import DEFAULT_MAX_STEPS as MAX_STEPS
+from jaxnav.status import Outcome
+
+__all__ = [
+    "main",
+    "parser",
+]
 
 DEMO_RUNS = (("paper-fig4a", 0.1), ("paper-fig4b", 0.2), ("wall-detour", 0.1))
 """The demo's scenarios and their uncertainty: the paper's Fig. 4a and 4b, and a detour."""
@@ -81,11 +88,9 @@ def save_figure(fig, path: Path) -> Path:
 
 
 def _metrics_line(name: str, episode) -> str:
-    from jaxnav.closed_loop import OUTCOME_NAMES
-
     m = jax.device_get(episode.metrics)
     return (
-        f"{name}: {OUTCOME_NAMES[int(m.outcome)]} after {int(m.steps)} steps, "
+        f"{name}: {Outcome(int(m.outcome)).label} after {int(m.steps)} steps, "
         f"path {float(m.path_length):.2f}, cusps {int(m.cusps)}, "
         f"min clearance {float(m.min_clearance):.3f}"
     )
@@ -101,7 +106,6 @@ def demo(args) -> None:
 
     import jaxnav
     from jaxnav import plotting
-    from jaxnav.closed_loop import OUTCOME_NAMES
 
     config = sweep.VARIANTS[args.variant]
     fig, axes = plt.subplots(1, len(DEMO_RUNS), figsize=(6 * len(DEMO_RUNS), 5))
@@ -114,7 +118,7 @@ def demo(args) -> None:
         plotting.plot_map(ax, s)
         plotting.plot_decision(ax, s, s.start, first)
         plotting.plot_episode(ax, episode, label="executed", color="tab:blue")
-        outcome = OUTCOME_NAMES[int(episode.metrics.outcome)]
+        outcome = Outcome(int(episode.metrics.outcome)).label
         ax.set_title(
             f"{name}, σ = {sigma:g}: {outcome}; first decision's risk ≤ {float(first.risk):.2g}"
         )
@@ -264,7 +268,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma", type=_positive_float, help="set every std to SIGMA (default: file's)")
     p.add_argument("--seed", type=_count(0), default=0, help="PRNG seed (0)")
     p.add_argument("--variant", type=_variant, default="default", help="planner variant (default)")
-    p.add_argument("--max-steps", type=_count(1), default=60, help="step limit (60)")
+    p.add_argument(
+        "--max-steps", type=_count(1), default=MAX_STEPS, help=f"step limit ({MAX_STEPS})"
+    )
     p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures)")
     p.add_argument("--gif", action="store_true", help="also write an animated GIF of the episode")
     p.add_argument("--x64", action="store_true", help="compute in float64")
@@ -304,7 +310,9 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seeds", type=_count(1), default=40, help="episodes per cell (40)")
     p.add_argument("--chunk", type=_count(1), default=10, help="episodes per durable write (10)")
-    p.add_argument("--max-steps", type=_count(1), default=60, help="step limit (60)")
+    p.add_argument(
+        "--max-steps", type=_count(1), default=MAX_STEPS, help=f"step limit ({MAX_STEPS})"
+    )
     p.add_argument("--paths", type=_count(0), default=3, help="seeds per σ in paths.png (3)")
     p.add_argument("--no-plots", action="store_true", help="write no plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

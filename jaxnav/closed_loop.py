@@ -32,32 +32,42 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
 from jaxnav import belief as belief_lib
-from jaxnav import dynamics, mppi
+from jaxnav import dynamics, mppi, scoring
 from jaxnav import planner as planner_lib
 from jaxnav import reward as reward_lib
 from jaxnav.belief import Belief
 from jaxnav.mppi import MPPIConfig
 from jaxnav.planner import PlannerConfig
 from jaxnav.scenarios import Scenario, check_scenario
+from jaxnav.status import Outcome, Status
+
+__all__ = [
+    "COLLISION_SAMPLES",
+    "DEFAULT_MAX_STEPS",
+    "Episode",
+    "Metrics",
+    "simulate",
+    "simulate_core",
+    "simulate_many",
+]
 
 _MPPI_STREAM = 0x6D707069
 """MPPI's perturbations use ``fold_in(kw, _MPPI_STREAM)`` of the step's actuator key ``kw``:
 counter block ``_MPPI_STREAM`` of its stream, far from the blocks the actuator draw reads
 (0 and 1), so the noise draws are those of a PlannerConfig episode and independent of it."""
 
+DEFAULT_MAX_STEPS = 60
+"""The step limit of :func:`simulate`, sweeps and the command line unless told otherwise."""
+
 COLLISION_SAMPLES = 8
 """Instants per step (evenly spaced, the step's end included) at which collision is checked."""
-
-# Episode outcomes.
-RUNNING, GOAL, COLLISION, NO_FEASIBLE, STEP_LIMIT = 0, 1, 2, 3, 4
-OUTCOME_NAMES = ("running", "goal", "collision", "no_feasible", "step_limit")
 
 
 class Metrics(NamedTuple):
     """Summary of one episode.
 
     Attributes:
-        outcome: one of GOAL, COLLISION, NO_FEASIBLE, STEP_LIMIT (:data:`OUTCOME_NAMES`).
+        outcome: an :class:`jaxnav.status.Outcome` code (never RUNNING).
         success: the episode ended at the goal (never together with a collision).
         collision: the true vehicle touched an obstacle.
         steps: decisions executed.
@@ -94,7 +104,7 @@ class Episode(NamedTuple):
         means: (T+1, 3) belief means (index 0 the start belief).
         covs: (T+1, 3, 3) belief covariances.
         controls: (T, P, 3) executed pieces (v, ω, fraction of dt) per step.
-        statuses: (T,) decision statuses (:data:`jaxnav.planner.STATUS_NAMES`), -1 unused.
+        statuses: (T,) decision statuses (:class:`jaxnav.status.Status`), -1 unused.
         first_arcs: (T,) first-arc duration of each decision, seconds.
         rewards: (T,) reward (13) of each decision.
         risks: (T,) predicted collision bound of each decision over its horizon
@@ -150,41 +160,44 @@ def simulate_core(
     key: PRNGKeyArray,
     scenario: Scenario,
     config: PlannerConfig | MPPIConfig,
-    max_steps: int = 60,
+    max_steps=DEFAULT_MAX_STEPS,
     stop_on_infeasible: bool = True,
     table=None,
+    history: int | None = None,
 ) -> Episode:
     """:func:`simulate` without validation or jit (for use in other traced code).
 
     ``table``: the cost-to-go of every decision (:func:`jaxnav.planner.resolve_table`;
     for an :class:`~jaxnav.mppi.MPPIConfig`, :func:`jaxnav.mppi.resolve_table`).
+    ``history``: the number of steps the histories hold (static, >= ``max_steps``, which
+    may then be traced); default ``max_steps``. Entries after ``max_steps`` repeat the end.
     """
+    size = max_steps if history is None else history
     sampling = isinstance(config, MPPIConfig)
     dtype = scenario.start.dtype
     dt = jnp.asarray(config.dt, dtype)
     chol_start = jnp.linalg.cholesky(scenario.start_cov)
     chol_q, chol_r = jnp.linalg.cholesky(scenario.Q), jnp.linalg.cholesky(scenario.R)
-    params = planner_lib.reward_params(scenario, config.k_sigma)
+    params = scoring.reward_params(scenario, config.k_sigma)
     key, k0 = jax.random.split(key)
     x0 = scenario.start + chol_start @ jax.random.normal(k0, (3,), dtype)
     b0 = scenario.belief
-    num_pieces = planner_lib.cand.NUM_SEGMENTS + 1
-    history = (
-        jnp.broadcast_to(x0, (max_steps + 1, 3)),
-        jnp.broadcast_to(b0.mean, (max_steps + 1, 3)),
-        jnp.broadcast_to(b0.cov, (max_steps + 1, 3, 3)),
-        jnp.zeros((max_steps, num_pieces, 3), dtype),
-        jnp.full((max_steps,), -1, jnp.int32),
-        jnp.zeros((max_steps,), dtype),
-        jnp.zeros((max_steps,), dtype),
-        jnp.zeros((max_steps,), dtype),
+    records = (
+        jnp.broadcast_to(x0, (size + 1, 3)),
+        jnp.broadcast_to(b0.mean, (size + 1, 3)),
+        jnp.broadcast_to(b0.cov, (size + 1, 3, 3)),
+        jnp.zeros((size, mppi.NUM_PIECES, 3), dtype),
+        jnp.full((size,), -1, jnp.int32),
+        jnp.zeros((size,), dtype),
+        jnp.zeros((size,), dtype),
+        jnp.zeros((size,), dtype),
     )
     margin0 = reward_lib.obstacle_margin(b0.mean[None], b0.cov[None], params, config.ellipse)
     clearance0 = _clearance(x0[None], scenario)
     init = _State(
         t=jnp.zeros((), jnp.int32),
         # a true start that already touches an obstacle is a collision before any decision
-        outcome=jnp.where(clearance0 < 0, COLLISION, RUNNING).astype(jnp.int32),
+        outcome=jnp.where(clearance0 < 0, Outcome.COLLISION, Outcome.RUNNING).astype(jnp.int32),
         key=key,
         x=x0,
         b=b0,
@@ -195,7 +208,7 @@ def simulate_core(
         margin=margin0,
         # MPPI's warm start; a PlannerConfig carries nothing
         nominal=mppi.initial_nominal(config, dtype) if sampling else jnp.zeros((0, 2), dtype),
-        history=history,
+        history=records,
     )
 
     def body(s: _State) -> _State:
@@ -206,8 +219,8 @@ def simulate_core(
         else:
             d, nominal = planner_lib.plan_core(s.b, scenario, config, table), s.nominal
         status = d.status
-        stop_here = (status == planner_lib.AT_GOAL) | (
-            stop_on_infeasible & (status == planner_lib.NO_FEASIBLE)
+        stop_here = (status == Status.AT_GOAL) | (
+            stop_on_infeasible & (status == Status.NO_FEASIBLE)
         )
         pieces = d.controls[0]
         w = chol_q @ jax.random.normal(kw, (2,), dtype)
@@ -257,12 +270,16 @@ def simulate_core(
         )
         collided = clearance < 0
         outcome = jnp.where(
-            status == planner_lib.AT_GOAL,
-            GOAL,
+            status == Status.AT_GOAL,
+            Outcome.GOAL,
             jnp.where(
                 stop_here,
-                NO_FEASIBLE,
-                jnp.where(collided, COLLISION, jnp.where(t + 1 >= max_steps, STEP_LIMIT, RUNNING)),
+                Outcome.NO_FEASIBLE,
+                jnp.where(
+                    collided,
+                    Outcome.COLLISION,
+                    jnp.where(t + 1 >= max_steps, Outcome.STEP_LIMIT, Outcome.RUNNING),
+                ),
             ),
         ).astype(jnp.int32)
 
@@ -284,17 +301,17 @@ def simulate_core(
             history=jax.tree.map(pick, ended, moved),
         )
 
-    s = jax.lax.while_loop(lambda s: s.outcome == RUNNING, body, init)
+    s = jax.lax.while_loop(lambda s: s.outcome == Outcome.RUNNING, body, init)
     xs, means, covs, us, statuses, arcs, rewards, risks = s.history
     # repeat the final state after the last executed step
-    after = jnp.arange(max_steps + 1) > s.t
+    after = jnp.arange(size + 1) > s.t
     xs = jnp.where(after[:, None], s.x, xs)
     means = jnp.where(after[:, None], s.b.mean, means)
     covs = jnp.where(after[:, None, None], s.b.cov, covs)
     metrics = Metrics(
         outcome=s.outcome,
-        success=s.outcome == GOAL,
-        collision=s.outcome == COLLISION,
+        success=s.outcome == Outcome.GOAL,
+        collision=s.outcome == Outcome.COLLISION,
         steps=s.t,
         time=s.t.astype(dtype) * dt,
         path_length=s.length,
@@ -306,16 +323,34 @@ def simulate_core(
     return Episode(xs, means, covs, us, statuses, arcs, rewards, risks, metrics)
 
 
-_STATIC = ("config", "max_steps", "stop_on_infeasible")
+# The configs are pytrees (their static part selects the program) and max_steps is traced
+# under a history size rounded up (_history_size), so that nearby step limits share one.
+_STATIC = ("stop_on_infeasible", "history")
 _simulate_jit = jax.jit(simulate_core, static_argnames=_STATIC)
 
 
 @functools.partial(jax.jit, static_argnames=_STATIC)
-def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible, table):
-    run = functools.partial(
-        simulate_core, config=config, max_steps=max_steps, stop_on_infeasible=stop_on_infeasible
-    )
-    return jax.vmap(lambda k: run(k, scenario, table=table))(keys)
+def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible, table, history):
+    def run(k):
+        return simulate_core(k, scenario, config, max_steps, stop_on_infeasible, table, history)
+
+    return jax.vmap(run)(keys)
+
+
+def _history_size(max_steps: int) -> int:
+    """Steps the compiled histories hold: 64, or the next power of two above ``max_steps``."""
+    return max(64, 1 << (max_steps - 1).bit_length())
+
+
+def _trim(episode: Episode, max_steps: int, axis: int) -> Episode:
+    """The first ``max_steps`` steps of an episode's histories (along ``axis``)."""
+
+    def cut(a, n):
+        return jax.lax.slice_in_dim(a, 0, n, axis=axis)
+
+    poses = [cut(a, max_steps + 1) for a in episode[:3]]
+    steps = [cut(a, max_steps) for a in episode[3:8]]
+    return Episode(*poses, *steps, episode.metrics)
 
 
 def _check_keys(key, batched: bool) -> None:
@@ -332,6 +367,8 @@ def _check_keys(key, batched: bool) -> None:
                 f"keys must be a batch of PRNG keys (jax.random.split(key, n)), got {what}"
             )
         raise ValueError(f"key must be one PRNG key (jax.random.key(seed)), got {what}")
+    if batched and shape[0] == 0:
+        raise ValueError("keys: an empty batch (jax.random.split(key, n) with n >= 1)")
 
 
 def _check(scenario, config, max_steps, stop_on_infeasible):
@@ -358,11 +395,11 @@ def simulate(
     scenario: Scenario,
     config: PlannerConfig | MPPIConfig | None = None,
     *,
-    max_steps: int = 60,
+    max_steps: int = DEFAULT_MAX_STEPS,
     stop_on_infeasible: bool = True,
     table=None,
 ) -> Episode:
-    """Run one closed-loop episode (jit-compiled once per config and step limit).
+    """Run one closed-loop episode (jit-compiled once per config's static part).
 
     Args:
         key: a PRNG key (``jax.random.key(seed)``); the same key gives the same episode.
@@ -370,7 +407,8 @@ def simulate(
         config: planner settings (default ``PlannerConfig()``), or an
             :class:`~jaxnav.mppi.MPPIConfig` (the MPPI baseline decides); ``config.dt`` is
             the period.
-        max_steps: step limit (static).
+        max_steps: step limit (traced: step limits up to 64, or up to the same power of
+            two, share one program).
         stop_on_infeasible: end the episode when no candidate is feasible (else execute
             the planner's fallback and go on).
         table: the map's cost-to-go (:func:`jaxnav.costtogo.build`) when the config uses
@@ -383,14 +421,16 @@ def simulate(
     >>> import jax, jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig5")
     >>> ep = simulate(jax.random.key(0), s, jaxnav.PlannerConfig(num_durations=32))
-    >>> OUTCOME_NAMES[int(ep.metrics.outcome)] in OUTCOME_NAMES
-    True
+    >>> Outcome(int(ep.metrics.outcome)).label
+    'goal'
     """
     config = PlannerConfig() if config is None else config
     _check_keys(key, batched=False)
     _check(scenario, config, max_steps, stop_on_infeasible)
     table = _table(scenario, config, table)
-    return _simulate_jit(key, scenario.traced(), config, max_steps, stop_on_infeasible, table)
+    history = _history_size(max_steps)
+    args = (key, scenario.traced(), config, max_steps, stop_on_infeasible, table, history)
+    return _trim(_simulate_jit(*args), max_steps, axis=0)
 
 
 def simulate_many(
@@ -398,7 +438,7 @@ def simulate_many(
     scenario: Scenario,
     config: PlannerConfig | MPPIConfig | None = None,
     *,
-    max_steps: int = 60,
+    max_steps: int = DEFAULT_MAX_STEPS,
     stop_on_infeasible: bool = True,
     table=None,
 ) -> Episode:
@@ -417,4 +457,6 @@ def simulate_many(
     _check_keys(keys, batched=True)
     _check(scenario, config, max_steps, stop_on_infeasible)
     table = _table(scenario, config, table)
-    return _simulate_many_jit(keys, scenario.traced(), config, max_steps, stop_on_infeasible, table)
+    history = _history_size(max_steps)
+    args = (keys, scenario.traced(), config, max_steps, stop_on_infeasible, table, history)
+    return _trim(_simulate_many_jit(*args), max_steps, axis=1)

@@ -1,48 +1,11 @@
 r"""Cost-to-go over poses among the obstacles: value iteration on a pose lattice.
 
-:func:`build` computes ``V(x, y, θ)``, the least time (seconds at ``v_max``) from a pose to
-the goal area, on a lattice of ``cell``-spaced positions and ``H`` headings, for the
-vehicle's own motions: the six *primitives* forward and reverse × left, straight, right,
-each driven for ``τ = 2π / (H ω_max)`` so that an arc turns by exactly one heading bin.
-One Bellman sweep updates the whole lattice at once (the semi-Lagrangian scheme: a
-primitive's end falls between lattice points and its value is interpolated bilinearly):
+:func:`build` computes ``V(x, y, θ)``, the least time to the goal area over forward and
+reverse arc primitives, by value iteration on a pose lattice with a costly band round
+obstacles scaled by the expected position uncertainty; :func:`lookup` interpolates it,
+:func:`greedy` follows it. One table per map answers every candidate's horizon end.
 
-    V(s) ← min over primitives a of  cost(s, a) + V(end(s, a)),     V = 0 in the goal area,
-
-iterated in a ``lax.while_loop`` from ``V = ∞`` (0 in the goal area) until no value changes
-(by more than 10⁻⁴ of a primitive's duration) and no pose is newly reached; an end's
-unreached corners are left out of its interpolation, so that the front moves by a primitive
-per sweep. Value iteration
-over the whole lattice, rather than Hybrid-A* from one start, because the planner asks for
-``V`` at thousands of poses per decision (every candidate's horizon end) and the vehicle's
-pose changes every step: one table answers all of them, and a sweep is one vectorised
-update (gathers of shifted slices) where A* is a sequential priority queue.
-
-Obstacles. A pose is *blocked* where the vehicle disk overlaps an obstacle disk
-(clearance ``c`` < 0); a primitive is blocked if its start or any of its samples (spaced at
-most half a cell) is, the clearance between lattice points interpolated from a grid four
-times finer (so within ``cell / 4 / √2`` of the exact distance: a point obstacle between
-lattice points is not missed). Near obstacles time costs more: the cost rate is
-``1 + band_weight · exp(−c² / 2σ²)``, with ``σ`` the position standard deviation the belief
-is expected to have (:func:`expected_sigma`: the EKF's steady state one second after an
-update, the spread the collision bound sees). The default weight, 400, puts the band's edge
-(10 % extra) at about 4σ: that is where a pass along a wall of points comes within a 1 %
-budget of the collision bound (e^{−z²/2} summed over a few dozen points and windows), so
-the cost-to-go leads where the chance constraint will let the vehicle go. With a band
-that ends at 2–3σ (weight 20) the way led into gaps the bound then refused, and the
-vehicle stopped in front of them, moving back and forth (paper-fig4a at σ = 0.1: 5 of 12
-episodes; 0 of 12 at 400). No gap is closed: the collision bound decides what is safe, the
-cost-to-go where the way is.
-
-The goal area is the scenario's (``|p − goal| ≤ √goal_eps``, less a cell so that the
-interpolated ``V`` is 0 only inside it; at least the nearest lattice points) with the
-heading within ``heading_tolerance`` of the goal's, so the table knows which way to arrive
-(a bay that must be entered in reverse is entered in reverse). Unreachable poses (behind a
-closed wall, inside an obstacle) are ``+inf``, never NaN; outside the lattice the value is
-that of the nearest lattice point plus the distance to it at ``v_max``.
-
-Discretisation: on an empty map ``V`` is within ``(cell + r Δ) / v_max`` of the
-Reeds-Shepp time to the goal area (``Δ = 2π/H``, ``r`` the turning radius; tested).
+The method, with its derivation: ``docs/costtogo.md``.
 """
 
 from __future__ import annotations

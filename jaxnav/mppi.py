@@ -39,24 +39,24 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float, PRNGKeyArray
 
 from jaxnav import belief as belief_lib
 from jaxnav import candidates as cand
 from jaxnav import costtogo as ctg
-from jaxnav import dynamics
-from jaxnav import planner as planner_lib
+from jaxnav import dynamics, scoring
 from jaxnav import reeds_shepp as rs
 from jaxnav import reward as reward_lib
 from jaxnav import risk as risk_lib
+from jaxnav._checks import check_choice, check_int, check_number, register_config
 from jaxnav.belief import Belief
-from jaxnav.planner import Decision
+from jaxnav.config import PlannerConfig
 from jaxnav.scenarios import Scenario
+from jaxnav.scoring import Decision
+from jaxnav.status import Status
 
 __all__ = ["NUM_PIECES", "MPPIConfig", "decide", "initial_nominal", "resolve_table"]
 
@@ -81,7 +81,7 @@ _SHARED = ("horizon", "dt", "model", "ellipse", "k_sigma", "risk_substeps", "lat
 
 @dataclasses.dataclass(frozen=True)
 class MPPIConfig:
-    """Static MPPI settings (hashable: one compilation per distinct config).
+    """MPPI settings (a pytree: its numbers are traced, one compilation per static part).
 
     The first seven fields are shared with :class:`jaxnav.PlannerConfig` (the same names
     and defaults): the closed loop reads them, and the reported decision.
@@ -130,33 +130,17 @@ class MPPIConfig:
 
     def __post_init__(self):
         for name in ("horizon", "risk_substeps", "rollouts", "pieces_per_step", "iterations"):
-            value = getattr(self, name)
-            if not _is_int(value) or value < 1:
-                raise ValueError(f"MPPIConfig.{name} must be an int >= 1, got {value!r}")
-            object.__setattr__(self, name, int(value))
+            object.__setattr__(self, name, check_int("MPPIConfig", name, getattr(self, name)))
         if self.pieces_per_step > NUM_PIECES:
             raise ValueError(
                 f"MPPIConfig.pieces_per_step must be at most {NUM_PIECES} (the pieces of a "
                 f"decision's step), got {self.pieces_per_step}"
             )
         for name in _POSITIVE + _NONNEGATIVE:
-            value = getattr(self, name)
-            positive = name in _POSITIVE
-            bound = "> 0" if positive else ">= 0"
-            if (
-                isinstance(value, bool | np.bool_)
-                or not isinstance(value, numbers.Real)
-                or not math.isfinite(value)
-                or value < 0
-                or (positive and value == 0)
-            ):
-                raise ValueError(f"MPPIConfig.{name} must be finite and {bound}, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        for name, allowed in (("model", dynamics.MODELS), ("ellipse", reward_lib.ELLIPSE_VARIANTS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(
-                    f"MPPIConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
-                )
+            value = check_number("MPPIConfig", name, getattr(self, name), name in _POSITIVE)
+            object.__setattr__(self, name, value)
+        check_choice("MPPIConfig", "model", self.model, dynamics.MODELS)
+        check_choice("MPPIConfig", "ellipse", self.ellipse, reward_lib.ELLIPSE_VARIANTS)
         if not isinstance(self.lattice, ctg.Lattice):
             raise ValueError(f"MPPIConfig.lattice must be a costtogo.Lattice, got {self.lattice!r}")
         if self.num_controls < self.horizon * self.pieces_per_step:
@@ -166,10 +150,10 @@ class MPPIConfig:
             )
 
     @property
-    def planner_view(self) -> planner_lib.PlannerConfig:
+    def planner_view(self) -> PlannerConfig:
         """The :class:`~jaxnav.PlannerConfig` of the shared fields (the rest default): the
         decisions' collision bound is reported as that planner's."""
-        return planner_lib.PlannerConfig(**{name: getattr(self, name) for name in _SHARED})
+        return PlannerConfig(**{name: getattr(self, name) for name in _SHARED})
 
     @property
     def num_controls(self) -> int:
@@ -177,9 +161,9 @@ class MPPIConfig:
         return round(self.horizon_time * self.pieces_per_step / self.dt)
 
 
-def _is_int(value) -> bool:
-    """A Python or NumPy integer, not a bool."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+# Static: the sizes, models, lattice, and dt and horizon_time (they set the sequence length).
+_TRACED = ("k_sigma", "v_std", "omega_std", "temperature", "collision_cost", "safety_margin")
+register_config(MPPIConfig, (*_TRACED, "margin_weight", "smooth_weight"))
 
 
 def initial_nominal(config: MPPIConfig, dtype=None) -> Float[Array, "K 2"]:
@@ -261,7 +245,8 @@ def _cost(
     active = jnp.arange(k) < jnp.where(done, steps * per, k)  # periods that count
     clearance = _clearance(table, poses[:, :2])
     collided = jnp.any(active & (clearance < 0))
-    band = jnp.clip(1 - clearance / config.safety_margin, 0, 1)
+    # times the reciprocal: the bits XLA gave when the margin was a folded constant
+    band = jnp.clip(1 - clearance * (1 / config.safety_margin), 0, 1)
     proximity = period * jnp.sum(jnp.where(active, band, 0))
     rest = ctg.lookup(table, poses[-1])
     rest = jnp.where(jnp.isfinite(rest), rest, config.collision_cost)
@@ -334,7 +319,7 @@ def decide(
     >>> run = jax.jit(decide, static_argnames="config")
     >>> d, nxt = run(jax.random.key(0), s.belief, initial_nominal(cfg), s, config=cfg,
     ...              table=resolve_table(s, cfg, None, s.start.dtype))
-    >>> d.controls.shape, nxt.shape, jaxnav.planner.STATUS_NAMES[int(d.status)]
+    >>> d.controls.shape, nxt.shape, jaxnav.status.Status(int(d.status)).label
     ((3, 7, 3), (21, 2), 'modified')
     """
     dtype = b.mean.dtype
@@ -352,7 +337,7 @@ def decide(
     stop = jnp.zeros((config.horizon, NUM_PIECES, 3), dtype).at[:, -1, 2].set(1)
     us = jnp.where(at_goal, stop, _step_pieces(best, config))
     bs = belief_lib.rollout(b, us, config.dt, scenario.Q, config.model, scenario.noise_model)
-    params = planner_lib.reward_params(scenario, config.k_sigma)
+    params = scoring.reward_params(scenario, config.k_sigma)
 
     def zero_path(segments):
         return rs.Path(
@@ -367,9 +352,9 @@ def decide(
         reward=reward_lib.reward(bs.mean, bs.cov, params, config.ellipse),
         beliefs=bs,
         num_feasible=feasible[-1],
-        status=jnp.where(at_goal, planner_lib.AT_GOAL, planner_lib.MODIFIED).astype(jnp.int32),
+        status=jnp.where(at_goal, Status.AT_GOAL, Status.MODIFIED).astype(jnp.int32),
         reference=zero_path(rs.NUM_SEGMENTS),
         reference_first_arc=jnp.zeros((), dtype),
-        risk=planner_lib.horizon_risk(b, us, bs, scenario, config.planner_view),
+        risk=scoring.horizon_risk(b, us, bs, scenario, config.planner_view),
     )
     return decision, next_nominal

@@ -1,4 +1,4 @@
-r"""One decision (paper section 3.2, Algorithm 1): score every candidate, select, report.
+r"""One decision (Algorithm 1, ``docs/method.md`` §3.2b): score every candidate, select, report.
 
 ``plan(belief, scenario, config)`` builds the candidates of :mod:`jaxnav.candidates` from the
 belief mean to the goal, predicts the N-step beliefs of all of them with
@@ -9,9 +9,10 @@ belief mean to the goal, predicts the N-step beliefs of all of them with
     A chance constraint on the collision probability: among candidates whose bound
     :func:`jaxnav.risk.collision_bound` over the whole horizon (between step ends included)
     is ≤ ``risk_budget`` and whose first step moves, the least ``progress``: the time driven
-    within the horizon plus the Reeds-Shepp time from the predicted mean at the horizon's
-    end to the goal (a cost-to-go); ties to the lower risk. When none is within budget but
-    standing still (braked) is, the status is ``WAIT`` and the decision is to stand still
+    within the horizon plus the cost-to-go from the predicted mean at the horizon's end
+    (:func:`jaxnav.scoring.progress`: the lattice table's, or the Reeds-Shepp time); ties
+    to the lower risk. When none is within budget but standing still (braked) is, the
+    status is ``WAIT`` and the decision is to stand still
     (the next update may make a way feasible); when not even that is, ``NO_FEASIBLE`` with
     the least risky candidate, or standing still if that is less risky still.
 ``"paper"``
@@ -38,384 +39,44 @@ the collision bound of its controls, so that the rules compare on one scale.
 
 from __future__ import annotations
 
-import dataclasses
-import math
-import numbers
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxnav import belief as belief_lib
 from jaxnav import candidates as cand
 from jaxnav import costtogo as ctg
-from jaxnav import dynamics
 from jaxnav import reeds_shepp as rs
-from jaxnav import reward as reward_lib
-from jaxnav import risk as risk_lib
+from jaxnav import refine as refine_lib
 from jaxnav.belief import Belief
+from jaxnav.config import (
+    COSTS_TO_GO,
+    FALLBACKS,
+    RULES,
+    PlannerConfig,
+    RefineConfig,
+    num_candidates,
+    uses_table,
+)
 from jaxnav.scenarios import Scenario, check_scenario
+from jaxnav.scoring import Decision, Scores, horizon_risk, score, score_path
+from jaxnav.status import Status
 
-RULES = ("chance", "paper", "sequential", "risk")
-FALLBACKS = ("stop", "best")
-COSTS_TO_GO = ("lattice", "reeds-shepp")
-_DEFAULT_LATTICE = ctg.Lattice()
-
-# Decision statuses.
-REFERENCE = 0
-"""The Reeds-Shepp optimum itself was selected (its reward is ≥ 0)."""
-MODIFIED = 1
-"""Another candidate (a changed first arc) was selected."""
-NO_FEASIBLE = 2
-"""No candidate is feasible (reward ≥ 0; rule "chance": risk ≤ budget): the fallback."""
-AT_GOAL = 3
-"""The belief mean is already inside the goal area: the decision is to stand still."""
-WAIT = 4
-"""Rule "chance": no moving candidate is within the budget but standing still is: stand
-still (and observe) this step, decide again at the next."""
-STATUS_NAMES = ("reference", "modified", "no_feasible", "at_goal", "wait")
-
-# PlannerConfig's real-valued fields, by the bound they must respect.
-_POSITIVE = ("dt", "first_arc_span", "k_sigma", "risk_budget", "refine_learning_rate")
-_NONNEGATIVE = ("risk_weight", "refine_temperature", "refine_time_weight", "refine_goal_weight")
-
-
-@dataclasses.dataclass(frozen=True)
-class PlannerConfig:
-    """Static planner settings (hashable: one compilation per distinct config).
-
-    Attributes:
-        horizon: N, number of predicted steps (paper: 3).
-        dt: T, seconds per step (paper: 1).
-        num_durations: G, first-arc durations per word and per first arc (default 128; the
-            paper's Algorithm 1 is reproduced at 1024, ``jaxnav.sweep.VARIANTS``).
-        first_arc_span: heading range of the duration grid, radians: family "words" varies
-            each first arc by ±span/2 around its own, family "arc" from 0 to span.
-        families: candidate families (:data:`jaxnav.candidates.FAMILIES`); default: all
-            three for rule ``"chance"``, ``("words", "arc")`` (the paper's) for the others.
-        rule: selection rule, one of :data:`RULES`.
-        cost_to_go: rule ``"chance"``'s time from the horizon's end to the goal, one of
-            :data:`COSTS_TO_GO`: ``"lattice"`` (default, :mod:`jaxnav.costtogo`: round the
-            obstacles, heading- and reverse-aware) or ``"reeds-shepp"`` (obstacle-blind).
-        lattice: resolution and costs of the cost-to-go table (:class:`~jaxnav.costtogo.Lattice`).
-        risk_budget: rule ``"chance"``: the largest collision probability (the bound of
-            :func:`jaxnav.risk.collision_bound` over the horizon) a decision may take, in
-            (0, 1]. Default 0.01: measured in closed loop (README), the rate of collisions
-            per episode stays below 1 % because only the first of the N steps is executed
-            before the next decision, and the bound exceeds the true probability.
-        risk_substeps: windows per step of the collision bound (``substeps`` there).
-        risk_updates: the collision bound of steps 2 … N assumes the vehicle's expected
-            measurement update at each step end (:func:`jaxnav.belief.rollout` with ``R``:
-            the covariance the EKF will have when it gets there, as it observes every
-            step and decides again); the first step, the one executed, is the same either
-            way. ``False``: the open-loop prediction of the paper (12) for every step,
-            whose 3-σ ellipse at the horizon's end is about 1 m across at σ = 0.1, so that
-            no decision passes a wall within 1 % (README: the measured effect).
-        risk_weight: weight of the risk term of rule ``"risk"`` (world units).
-        model: motion model of the prediction, ``"arc"`` (exact) or ``"euler"`` (paper).
-        ellipse: reward ellipse, ``"diag"`` (paper) or ``"full"`` (Mahalanobis).
-        k_sigma: ellipse boundary in standard deviations (paper: 1).
-        fallback: decision when nothing is feasible, one of :data:`FALLBACKS`.
-        refine: run the optax refinement of :mod:`jaxnav.refine` on the selected candidate.
-        refine_steps: optimiser steps.
-        refine_optimizer: an optax optimiser name (e.g. ``"adam"``, ``"sgd"``).
-        refine_learning_rate: its learning rate.
-        refine_temperature: temperature of the smooth reward surrogate.
-        refine_time_weight: weight of the total path time in the refinement loss (per s).
-        refine_goal_weight: weight of the squared terminal error to the goal in the
-            refinement loss (per unit² / rad²).
-    """
-
-    horizon: int = 3
-    dt: float = 1.0
-    num_durations: int = 128
-    first_arc_span: float = 2 * math.pi
-    families: tuple[str, ...] | None = None
-    rule: str = "chance"
-    cost_to_go: str = "lattice"
-    lattice: ctg.Lattice = _DEFAULT_LATTICE
-    risk_budget: float = 0.01
-    risk_substeps: int = risk_lib.SUBSTEPS
-    risk_updates: bool = True
-    risk_weight: float = 1.0
-    model: str = "arc"
-    ellipse: str = "diag"
-    k_sigma: float = 1.0
-    fallback: str = "stop"
-    refine: bool = False
-    refine_steps: int = 50
-    refine_optimizer: str = "adam"
-    refine_learning_rate: float = 0.05
-    refine_temperature: float = 0.05
-    refine_time_weight: float = 0.01
-    refine_goal_weight: float = 0.1
-
-    def __post_init__(self):
-        for name in ("horizon", "num_durations", "refine_steps", "risk_substeps"):
-            value = getattr(self, name)
-            if not _is_int(value) or value < 1:
-                raise ValueError(f"PlannerConfig.{name} must be an int >= 1, got {value!r}")
-            object.__setattr__(self, name, int(value))
-        if self.num_durations % 2:
-            raise ValueError(
-                f"PlannerConfig.num_durations must be even (a grid centred on each word's "
-                f"own duration), got {self.num_durations}"
-            )
-        for name in _POSITIVE + _NONNEGATIVE:
-            _check_number(name, getattr(self, name), positive=name in _POSITIVE)
-            object.__setattr__(self, name, float(getattr(self, name)))
-        if self.risk_budget > 1:
-            raise ValueError(
-                "PlannerConfig.risk_budget must be a probability in (0, 1], "
-                f"got {self.risk_budget!r}"
-            )
-        choices = {
-            "rule": RULES,
-            "fallback": FALLBACKS,
-            "model": dynamics.MODELS,
-            "ellipse": reward_lib.ELLIPSE_VARIANTS,
-            "cost_to_go": COSTS_TO_GO,
-        }
-        for name, allowed in choices.items():
-            if getattr(self, name) not in allowed:
-                raise ValueError(
-                    f"PlannerConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
-                )
-        if not isinstance(self.lattice, ctg.Lattice):
-            raise ValueError(
-                f"PlannerConfig.lattice must be a costtogo.Lattice, got {self.lattice!r}"
-            )
-        families = self.families
-        if families is None:
-            families = cand.FAMILIES if self.rule == "chance" else ("words", "arc")
-        if (
-            isinstance(families, str)
-            or not isinstance(families, tuple | list)
-            or not families
-            or not all(isinstance(f, str) and f in cand.FAMILIES for f in families)
-        ):
-            raise ValueError(
-                f"PlannerConfig.families must be a non-empty tuple from {cand.FAMILIES}, "
-                f"got {families!r}"
-            )
-        object.__setattr__(self, "families", tuple(f for f in cand.FAMILIES if f in families))
-        for name in ("refine", "risk_updates"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(
-                    f"PlannerConfig.{name} must be a bool, got {getattr(self, name)!r}"
-                )
-        if self.refine_optimizer not in _optax_names():
-            raise ValueError(
-                f"PlannerConfig.refine_optimizer: unknown optax optimiser {self.refine_optimizer!r}"
-            )
-
-
-def num_candidates(config: PlannerConfig) -> int:
-    """Number of candidates that :func:`plan` scores per decision under ``config``.
-
-    >>> num_candidates(PlannerConfig())
-    7680
-    """
-    if config.rule == "sequential":
-        return config.num_durations
-    per_family = {"words": rs.NUM_WORDS, "arc": 6, "lattice": 6}
-    return config.num_durations * sum(per_family[f] for f in config.families)
-
-
-def uses_table(config: PlannerConfig) -> bool:
-    """Whether decisions under ``config`` need a :class:`jaxnav.costtogo.CostToGo` table."""
-    return _lattice_progress(config) or "lattice" in config.families
-
-
-def _lattice_progress(config: PlannerConfig) -> bool:
-    """Rule "chance" with the lattice cost-to-go (other rules do not select on progress)."""
-    return config.rule == "chance" and config.cost_to_go == "lattice"
-
-
-def _is_int(value) -> bool:
-    """A Python or NumPy integer, not a bool."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
-
-
-def _check_number(name: str, value, positive: bool) -> None:
-    """A finite real number (not a bool), ``> 0`` or ``>= 0``, else ValueError."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise ValueError(f"PlannerConfig.{name} must be a number, got {value!r}")
-    bound = "> 0" if positive else ">= 0"
-    if not math.isfinite(value) or value < 0 or (positive and value == 0):
-        raise ValueError(f"PlannerConfig.{name} must be finite and {bound}, got {value!r}")
-
-
-def _optax_names() -> tuple[str, ...]:
-    import optax
-
-    return tuple(
-        n
-        for n in ("adam", "adamw", "sgd", "rmsprop", "adabelief", "lion", "nadam")
-        if hasattr(optax, n)
-    )
-
-
-class Decision(NamedTuple):
-    """The outcome of one :func:`plan` call (all arrays; batch with vmap).
-
-    Attributes:
-        controls: (N, P, 3) pieces (v, ω, fraction of dt) for the whole horizon; execute
-            ``controls[0]`` now (P = 7: the 6 path segments and an idle piece).
-        path: the selected path (steer (6,), signed lengths (6,), word of its RS part).
-        family: candidate family index (:data:`jaxnav.candidates.FAMILIES`).
-        first_arc: the selected first-arc duration, seconds.
-        reward: reward (13) of the returned controls.
-        beliefs: the N predicted beliefs of the returned controls.
-        num_feasible: number of feasible candidates (reward ≥ 0; rule "chance": moving,
-            risk ≤ budget).
-        status: one of REFERENCE, MODIFIED, NO_FEASIBLE, AT_GOAL, WAIT.
-        reference: the Reeds-Shepp optimum from the mean (the paper's planner path).
-        reference_first_arc: its first-arc duration, seconds.
-        risk: the collision bound (:func:`jaxnav.risk.collision_bound`) of the returned
-            controls over the horizon, whatever the rule.
-    """
-
-    controls: Float[Array, "N P 3"]
-    path: rs.Path
-    family: Int[Array, ""]
-    first_arc: Float[Array, ""]
-    reward: Float[Array, ""]
-    beliefs: Belief
-    num_feasible: Int[Array, ""]
-    status: Int[Array, ""]
-    reference: rs.Path
-    reference_first_arc: Float[Array, ""]
-    risk: Float[Array, ""]
-
-
-def reward_params(scenario: Scenario, k_sigma) -> reward_lib.RewardParams:
-    """The reward parameters of a scenario (traceable; the scenario is already validated)."""
-    return reward_lib.RewardParams(
-        goal=scenario.goal[:2],
-        goal_eps=scenario.goal_eps,
-        obstacles=scenario.obstacles,
-        obstacle_radii=scenario.obstacle_radii,
-        vehicle_radius=scenario.vehicle_radius,
-        k_sigma=jnp.asarray(k_sigma, scenario.goal.dtype),
-    )
-
-
-class Scores(NamedTuple):
-    """Per-candidate predictions and scores (C leading axis).
-
-    ``distance``: predicted mean after N steps to the goal position; ``length``: the path's
-    length; ``margin``: :func:`jaxnav.reward.obstacle_margin`; ``risk``: the collision bound
-    over the horizon (0 where not computed); ``progress``: the time driven within the
-    horizon plus the Reeds-Shepp time from the horizon's end to the goal, seconds.
-    """
-
-    controls: Float[Array, "C N P 3"]
-    beliefs: Belief
-    reward: Float[Array, " C"]
-    distance: Float[Array, " C"]
-    length: Float[Array, " C"]
-    margin: Float[Array, " C"]
-    risk: Float[Array, " C"]
-    progress: Float[Array, " C"]
-
-
-def _controls(steer, lengths, scenario: Scenario, config: PlannerConfig):
-    """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` over the horizon."""
-    r = scenario.turning_radius
-    return rs.controls((steer, lengths), r, scenario.v_max, config.dt, config.horizon)
-
-
-def predict(b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig):
-    """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` and its N predicted beliefs."""
-    us = _controls(steer, lengths, scenario, config)
-    return us, belief_lib.rollout(b, us, config.dt, scenario.Q, config.model, scenario.noise_model)
-
-
-def horizon_risk(
-    b: Belief, us, bs: Belief, scenario: Scenario, config: PlannerConfig, updated=None
-):
-    """The collision bound of controls ``us`` with predicted beliefs ``bs`` from ``b``.
-
-    Under ``config.risk_updates`` the beliefs are those with the expected updates instead
-    (same means, the posterior covariances): ``updated`` when given, else computed here.
-    """
-    if config.risk_updates:
-        bs = updated
-        if bs is None:
-            bs = belief_lib.rollout(
-                b, us, config.dt, scenario.Q, config.model, scenario.noise_model, R=scenario.R
-            )
-    return risk_lib.collision_bound(
-        b, us, config.dt, scenario, config.model, config.risk_substeps, beliefs=bs
-    )
-
-
-def progress(length, bs: Belief, scenario: Scenario, config: PlannerConfig, table=None):
-    """Time driven within the horizon plus the cost-to-go from its end, seconds.
-
-    The cost-to-go is ``table``'s (:func:`jaxnav.costtogo.lookup`) for rule ``"chance"``
-    with ``cost_to_go="lattice"``, else the Reeds-Shepp time to the goal pose.
-    """
-    horizon_time = config.horizon * config.dt
-    driven = jnp.minimum(length / scenario.v_max, horizon_time)
-    if _lattice_progress(config):
-        if table is None:
-            raise ValueError(
-                'cost_to_go="lattice" needs the cost-to-go table (jaxnav.planner.resolve_table)'
-            )
-        return driven + ctg.lookup(table, bs.mean[-1])
-    rest = rs.distance(bs.mean[-1], scenario.goal, scenario.turning_radius)
-    return driven + rest / scenario.v_max
-
-
-def score_path(
-    b: Belief,
-    steer,
-    lengths,
-    scenario: Scenario,
-    config: PlannerConfig,
-    with_risk: bool = True,
-    table: ctg.CostToGo | None = None,
-) -> Scores:
-    """:class:`Scores` of ONE path (no candidate axis); :func:`score` vmaps it.
-
-    ``with_risk=False`` (static) leaves ``risk`` and ``progress`` at 0 (the reward rules
-    select without them); ``table`` is the cost-to-go of ``progress`` (``cost_to_go="lattice"``).
-    """
-    params = reward_params(scenario, config.k_sigma)
-    if with_risk and config.risk_updates:  # one scan for both covariances
-        us = _controls(steer, lengths, scenario, config)
-        args = (config.dt, scenario.Q, config.model, scenario.noise_model, scenario.R)
-        bs, updated = belief_lib.rollout_pair(b, us, *args)
-    else:
-        (us, bs), updated = predict(b, steer, lengths, scenario, config), None
-    value = reward_lib.reward(bs.mean, bs.cov, params, config.ellipse)
-    margin = reward_lib.obstacle_margin(bs.mean, bs.cov, params, config.ellipse)
-    dist = jnp.linalg.norm(bs.mean[-1, :2] - scenario.goal[:2])
-    length = jnp.sum(jnp.abs(lengths))
-    if with_risk:
-        risk = horizon_risk(b, us, bs, scenario, config, updated)
-        prog = progress(length, bs, scenario, config, table)
-    else:
-        risk = prog = jnp.zeros((), value.dtype)
-    return Scores(us, bs, value, dist, length, margin, risk, prog)
-
-
-def score(
-    b: Belief,
-    paths: rs.Path,
-    scenario: Scenario,
-    config: PlannerConfig,
-    with_risk: bool = True,
-    table: ctg.CostToGo | None = None,
-) -> Scores:
-    """Controls, predicted beliefs, reward and selection keys of every path in ``paths``."""
-    return jax.vmap(lambda s, ell: score_path(b, s, ell, scenario, config, with_risk, table))(
-        paths.steer, paths.lengths
-    )
+__all__ = [
+    "COSTS_TO_GO",
+    "FALLBACKS",
+    "RULES",
+    "Decision",
+    "PlannerConfig",
+    "RefineConfig",
+    "evaluate",
+    "evaluate_core",
+    "num_candidates",
+    "plan",
+    "plan_core",
+    "resolve_table",
+    "uses_table",
+]
 
 
 def _lexmin(mask: Bool[Array, " C"], primary, secondary) -> Int[Array, ""]:
@@ -555,11 +216,15 @@ def plan_core(
     )
     status = jnp.where(
         at_goal,
-        AT_GOAL,
+        Status.AT_GOAL,
         jnp.where(
             wait,
-            WAIT,
-            jnp.where(~any_feasible, NO_FEASIBLE, jnp.where(is_reference, REFERENCE, MODIFIED)),
+            Status.WAIT,
+            jnp.where(
+                ~any_feasible,
+                Status.NO_FEASIBLE,
+                jnp.where(is_reference, Status.REFERENCE, Status.MODIFIED),
+            ),
         ),
     )
     zero_path = jax.tree.map(jnp.zeros_like, chosen.path)
@@ -586,15 +251,13 @@ def plan_core(
         reference_first_arc=jnp.abs(reference.lengths[0]) / scenario.v_max,
         risk=choose(stop_risk, chosen_risk),
     )
-    if config.refine:
-        from jaxnav import refine  # refine imports this module
-
-        decision = refine.refine_decision(b, scenario, decision, config, table)
+    if config.refine is not None:
+        decision = refine_lib.refine_decision(b, scenario, decision, config, table)
     return decision
 
 
-_plan_jit = jax.jit(plan_core, static_argnames="config")
-_evaluate_jit = jax.jit(evaluate_core, static_argnames=("config", "with_risk"))
+_plan_jit = jax.jit(plan_core)  # config: a pytree, its static part selects the program
+_evaluate_jit = jax.jit(evaluate_core, static_argnames="with_risk")
 
 
 def resolve_table(scenario: Scenario, config: PlannerConfig, table, dtype):
@@ -684,7 +347,7 @@ def plan(
     >>> import jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig4a")
     >>> d = plan(s.belief, s, PlannerConfig(num_durations=64))
-    >>> STATUS_NAMES[int(d.status)] in STATUS_NAMES, d.controls.shape
-    (True, (3, 7, 3))
+    >>> Status(int(d.status)).label, d.controls.shape
+    ('modified', (3, 7, 3))
     """
     return _plan_jit(*_boundary(b, scenario, config, table))

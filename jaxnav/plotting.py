@@ -27,8 +27,25 @@ from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
 from jaxnav.candidates import Candidates
 from jaxnav.closed_loop import Episode
-from jaxnav.planner import Decision, PlannerConfig, Scores
+from jaxnav.planner import Decision, PlannerConfig
 from jaxnav.scenarios import Scenario
+from jaxnav.scoring import Scores
+
+__all__ = [
+    "animate_episode",
+    "candidate_tracks",
+    "control_signal",
+    "ellipse_axes",
+    "plot_candidates",
+    "plot_controls",
+    "plot_cost_to_go",
+    "plot_decision",
+    "plot_ellipses",
+    "plot_episode",
+    "plot_map",
+    "plot_sweep",
+    "plot_sweep_paths",
+]
 
 
 def _shape_error(name: str, want: str, got) -> ValueError:

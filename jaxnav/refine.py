@@ -1,60 +1,11 @@
 r"""Optional gradient refinement of the selected candidate's segment durations (optax).
 
-The planner selects one candidate path of :data:`~jaxnav.candidates.NUM_SEGMENTS` = 6
-segments (fixed steer :math:`s_i \in \{-1, 0, 1\}` and direction of travel
-:math:`g_i \in \{-1, 1\}` (:func:`gears`), variable lengths). Refinement keeps steer and
-direction and optimises the segment *durations* :math:`d \in \mathbb{R}^6_{\ge 0}`
-(seconds; signed length :math:`\ell_i = g_i v_{max} d_i`) on
+Keeps the selected path's steer and directions and optimises its segment durations:
+projected optax steps on a smooth reward plus time and goal terms, damped Gauss-Newton
+steps that close the goal after the horizon, and acceptance only when the exact reward
+does not drop (otherwise the original, bit for bit). Settings: :class:`RefineConfig`.
 
-.. math::
-
-    L(d) = -\tilde R_\tau\big(b_{1:N}(d)\big) + w_t \sum_i d_i + w_g\, e(d),\qquad
-    e(d) = \lVert p_{end}(d) - p_{goal} \rVert^2 + \mathrm{wrap}(\theta_{end}(d) -
-    \theta_{goal})^2,
-
-where :math:`b_{1:N}(d)` are the N beliefs predicted from the current belief exactly as
-:func:`jaxnav.planner.score` predicts them (:func:`jaxnav.planner.predict`: controls of
-:func:`jaxnav.reeds_shepp.controls`, then :func:`jaxnav.belief.rollout`), :math:`\tilde R_\tau`
-is :func:`jaxnav.reward.smooth_reward` at temperature ``refine_temperature``, :math:`w_t`
-``refine_time_weight`` (per second), :math:`w_g` ``refine_goal_weight`` (per unit²), and
-:math:`(p_{end}, \theta_{end})` = :func:`jaxnav.reeds_shepp.integrate` of the path from the
-belief mean, the pose where the path ends.
-
-**Algorithm** (all inside jit, fixed shapes):
-
-1. ``refine_steps`` steps of ``getattr(optax, refine_optimizer)(refine_learning_rate)`` in a
-   ``lax.scan``, each followed by the projection :math:`d \leftarrow \max(d, 0)`
-   (projected gradient). A step whose loss or gradient is not finite is skipped and marks
-   the run as failed.
-2. Goal closure: a penalty :math:`w_g e(d)` cannot drive the end pose exactly onto the goal
-   (at the penalty's optimum :math:`e \approx \lVert\nabla \tilde R\rVert / w_g`, and Adam's
-   steps keep a size of about the learning rate). So :data:`CLOSURE_STEPS` damped
-   Gauss-Newton steps on the 3-vector residual :math:`r(d) = (p_{end} - p_{goal},
-   \mathrm{wrap}(\theta_{end} - \theta_{goal}))` follow: the weighted minimum-norm step
-   :math:`\Delta = -W J^\top (J W J^\top + \lambda I)^{-1} r`, halved up to three times until
-   :math:`e` decreases (otherwise no step), then projected onto :math:`d \ge 0` (a segment
-   at 0 that the step would shorten is held there and the step re-solved). The weight
-   :math:`W_{ii} = 1` for segments that end after the horizon :math:`N\,dt` (changing them
-   does not move the predicted beliefs at all) and :data:`INSIDE_WEIGHT` for the others, so
-   the closure bends the path after the horizon rather than where the reward is measured.
-3. Acceptance: the refined path replaces the original only if it changed, every value met
-   was finite, its exact reward (13) is ≥ the original's, its terminal error is
-   :math:`\le \max(e_{orig}, e_{tol})` (see :func:`goal_tolerance`), and its loss is
-   :math:`<` the original's. Otherwise the original is returned bit for bit.
-
-**Why a projection and not a softplus.** The selected candidates very often have segments of
-length exactly 0 (padding, and Reeds-Shepp words with empty segments); a softplus
-parametrisation cannot represent 0 (the start point would be moved, and gradients vanish
-near 0 as :math:`\sigma(\theta)`), while :math:`\max(d, 0)` starts at the candidate exactly
-and lets a segment shrink to exactly 0 (dropping it) with undamped gradients.
-
-**Zero-length segments are optimised too.** A segment of length 0 in the starting path
-(padding, an empty segment of its word) has no direction of its own; it takes that of the
-nearest non-zero segment before it (:func:`gears`), so growing it adds no cusp. This is what
-makes refinement useful at all for goal-reaching paths of three segments (e.g. ``L+S+L+``):
-with three durations for the three constraints of the goal pose, such a path is locally the
-*only* one of its shape that reaches the goal, and a fourth (trailing) segment is the
-freedom that lets the part inside the horizon move while the goal is still reached.
+The method, with its derivation: ``docs/refine.md``.
 """
 
 from __future__ import annotations
@@ -67,11 +18,14 @@ import optax
 from jax import lax
 from jaxtyping import Array, Bool, Float
 
-from jaxnav import planner
 from jaxnav import reeds_shepp as rs
 from jaxnav import reward as reward_lib
+from jaxnav import scoring
 from jaxnav.belief import Belief
+from jaxnav.config import PlannerConfig, RefineConfig
 from jaxnav.scenarios import Scenario
+from jaxnav.scoring import Decision
+from jaxnav.status import Status
 
 __all__ = [
     "CLOSURE_STEPS",
@@ -91,6 +45,8 @@ CLOSURE_STEPS = 8
 INSIDE_WEIGHT = 1e-4
 """Closure weight of the segments that end inside the horizon (1 for those after it)."""
 
+_DEFAULT_SETTINGS = RefineConfig()
+
 _BACKTRACK = (1.0, 0.5, 0.25, 0.125)
 
 
@@ -102,10 +58,10 @@ class RefineResult(NamedTuple):
         durations: the returned path's segment durations (6,), seconds, ≥ 0.
         accepted: whether the refined path was kept.
         proposal: the refined path before the acceptance test (for diagnostics).
-        losses: loss before each optimiser step (refine_steps,).
+        losses: loss before each optimiser step (``RefineConfig.steps``,).
         loss_before: loss of the original path.
         loss_after: loss of the proposal.
-        scores: :class:`jaxnav.planner.Scores` (no candidate axis) of the returned path.
+        scores: :class:`jaxnav.scoring.Scores` (no candidate axis) of the returned path.
         terminal_error: :func:`terminal_error` of the returned path.
     """
 
@@ -116,7 +72,7 @@ class RefineResult(NamedTuple):
     losses: Float[Array, " K"]
     loss_before: Float[Array, ""]
     loss_after: Float[Array, ""]
-    scores: planner.Scores
+    scores: scoring.Scores
     terminal_error: Float[Array, ""]
 
 
@@ -194,6 +150,11 @@ def gears(path: rs.Path) -> Float[Array, " S"]:
     return jnp.where(g != 0, g, 1).astype(path.lengths.dtype)
 
 
+def _settings(config: PlannerConfig) -> RefineConfig:
+    """The refinement settings of ``config`` (the defaults when it names none)."""
+    return config.refine if config.refine is not None else _DEFAULT_SETTINGS
+
+
 def _lengths(path: rs.Path, durations, v_max):
     return gears(path) * v_max * durations
 
@@ -203,9 +164,9 @@ def loss(
     b: Belief,
     scenario: Scenario,
     path: rs.Path,
-    config: planner.PlannerConfig,
+    config: PlannerConfig,
 ) -> Float[Array, ""]:
-    r"""Refinement loss :math:`L(d)` of the module docstring, for ONE path.
+    r"""Refinement loss :math:`L(d)` of ``docs/refine.md``, for ONE path.
 
     Args:
         durations: segment durations :math:`d` (S,), seconds.
@@ -213,8 +174,8 @@ def loss(
         scenario: the world.
         path: gives the steer and the direction of each segment (:func:`gears`); its
             lengths are replaced by ``gears · v_max · durations``.
-        config: planner settings (``refine_temperature``, ``refine_time_weight``,
-            ``refine_goal_weight`` and the prediction settings).
+        config: planner settings: the prediction settings and ``refine``'s temperature
+            and weights (:class:`RefineConfig`; ``None``: the defaults).
 
     Returns:
         Scalar loss, dtype of ``b.mean``.
@@ -224,12 +185,12 @@ def loss(
     ...     actuator_std=[0.1] * 2, sensor_std=[0.1] * 3, obstacles=[[2.01, 0.22]])
     >>> p = rs.shortest(s.start, s.goal, s.turning_radius)  # L+S+R+, reaches the goal
     >>> p = rs.Path(jnp.pad(p.steer, (0, 1)), jnp.pad(p.lengths, (0, 1)), p.word)  # 6 segments
-    >>> c = planner.PlannerConfig(rule="paper")
+    >>> c = PlannerConfig(rule="paper")
     >>> round(float(loss(jnp.abs(p.lengths) / s.v_max, s.belief, s, p, c)), 3)
     0.123
     """
     lengths = _lengths(path, durations, scenario.v_max)
-    _, bs = planner.predict(b, path.steer, lengths, scenario, config)
+    _, bs = scoring.predict(b, path.steer, lengths, scenario, config)
     err = terminal_error(
         b.mean, rs.Path(path.steer, lengths, path.word), scenario.goal, scenario.turning_radius
     )
@@ -238,12 +199,11 @@ def loss(
 
 def _loss_of(bs: Belief, durations, err, scenario, config):
     """:func:`loss` from the predicted beliefs and the terminal error."""
-    params = planner.reward_params(scenario, config.k_sigma)
-    smooth = reward_lib.smooth_reward(
-        bs.mean, bs.cov, params, config.refine_temperature, config.ellipse
-    )
+    params = scoring.reward_params(scenario, config.k_sigma)
+    settings = _settings(config)
+    smooth = reward_lib.smooth_reward(bs.mean, bs.cov, params, settings.temperature, config.ellipse)
     time = jnp.sum(durations)
-    return -smooth + config.refine_time_weight * time + config.refine_goal_weight * err
+    return -smooth + settings.time_weight * time + settings.goal_weight * err
 
 
 def _all_finite(tree) -> Bool[Array, ""]:
@@ -267,7 +227,8 @@ def _value_and_grad(d, b, scenario, path, config):
 
 def _optimise(d0, b, scenario, path, config):
     """Projected optax steps in a scan; returns durations, loss history, all-finite flag."""
-    opt = getattr(optax, config.refine_optimizer)(config.refine_learning_rate)
+    settings = _settings(config)
+    opt = getattr(optax, settings.optimizer)(settings.learning_rate)
 
     def body(carry, _):
         d, state, ok = carry
@@ -281,14 +242,12 @@ def _optimise(d0, b, scenario, path, config):
         state = jax.tree.map(lambda n, o: jnp.where(finite, n, o), new_state, state)
         return (d, state, ok & finite), value
 
-    (d, _, ok), losses = lax.scan(
-        body, (d0, opt.init(d0), jnp.asarray(True)), None, config.refine_steps
-    )
+    (d, _, ok), losses = lax.scan(body, (d0, opt.init(d0), jnp.asarray(True)), None, settings.steps)
     return d, losses, ok
 
 
 def _close_goal(d0, b, scenario, path, config, target):
-    """Damped, weighted Gauss-Newton steps on the terminal residual (see module docstring).
+    """Damped, weighted Gauss-Newton steps on the terminal residual (``docs/refine.md``, step 2).
 
     Steps are taken only while the terminal error exceeds ``target``.
     """
@@ -330,7 +289,7 @@ def _close_goal(d0, b, scenario, path, config, target):
     return d
 
 
-def _refine(b, scenario, path, config, base: planner.Scores, table=None):
+def _refine(b, scenario, path, config, base: scoring.Scores, table=None):
     """Refinement with the original path's scores ``base`` given (see :func:`refine_path`)."""
     dtype = b.mean.dtype
     v_max = scenario.v_max
@@ -343,7 +302,7 @@ def _refine(b, scenario, path, config, base: planner.Scores, table=None):
     # back to the original's error (closing further is not asked for and costs reward).
     d = _close_goal(d, b, scenario, path, config, jnp.where(err0 <= tol, tol / 100, err0))
     proposal = rs.Path(path.steer, _lengths(path, d, v_max), path.word)
-    new = planner.score_path(b, proposal.steer, proposal.lengths, scenario, config, table=table)
+    new = scoring.score_path(b, proposal.steer, proposal.lengths, scenario, config, table=table)
     err1 = terminal_error(b.mean, proposal, scenario.goal, r)
     loss0 = _loss_of(base.beliefs, d0, err0, scenario, config)
     loss1 = _loss_of(new.beliefs, d, err1, scenario, config)
@@ -375,11 +334,11 @@ def _refine(b, scenario, path, config, base: planner.Scores, table=None):
 
 
 def refine_path(
-    b: Belief, scenario: Scenario, path: rs.Path, config: planner.PlannerConfig, table=None
+    b: Belief, scenario: Scenario, path: rs.Path, config: PlannerConfig, table=None
 ) -> RefineResult:
-    """Refine the segment durations of ONE path (module docstring: loss, steps, acceptance).
+    """Refine the segment durations of ONE path (``docs/refine.md``: loss, steps, acceptance).
 
-    Jit-safe and vmap-safe (``config`` static); keeps the dtype of ``b.mean`` (cast the
+    Jit-safe and vmap-safe; keeps the dtype of ``b.mean`` (cast the
     scenario to it, as :func:`jaxnav.plan` does). Never NaN: a run meeting a non-finite
     value returns the original path.
 
@@ -387,10 +346,8 @@ def refine_path(
         b: current belief; the path starts at ``b.mean``.
         scenario: the world.
         path: the path to refine (``steer``, signed ``lengths`` (S,), ``word``).
-        config: planner settings; uses ``refine_steps``, ``refine_optimizer``,
-            ``refine_learning_rate``, ``refine_temperature``, ``refine_time_weight``,
-            ``refine_goal_weight`` and the prediction settings (``refine`` itself is not
-            consulted).
+        config: planner settings: its prediction settings, and its ``refine``
+            (:class:`RefineConfig`; ``None``: the defaults).
         table: the cost-to-go (:func:`jaxnav.planner.uses_table`), if the config uses one.
 
     Returns:
@@ -401,25 +358,25 @@ def refine_path(
     ...     actuator_std=[0.1] * 2, sensor_std=[0.1] * 3, obstacles=[[2.01, 0.22]])
     >>> p = rs.shortest(s.start, s.goal, s.turning_radius)  # grazes the obstacle at step 2
     >>> p = rs.Path(jnp.pad(p.steer, (0, 1)), jnp.pad(p.lengths, (0, 1)), p.word)
-    >>> c = planner.PlannerConfig(rule="paper")
-    >>> before = planner.score_path(s.belief, p.steer, p.lengths, s, c)
-    >>> out = jax.jit(refine_path, static_argnames="config")(s.belief, s, p, c)
+    >>> c = PlannerConfig(rule="paper")
+    >>> before = scoring.score_path(s.belief, p.steer, p.lengths, s, c)
+    >>> out = jax.jit(refine_path)(s.belief, s, p, c)
     >>> bool(out.accepted), round(float(before.margin), 2), round(float(out.scores.margin), 1)
     (True, 1.06, 2.4)
     >>> bool(out.scores.reward >= before.reward), bool(out.terminal_error < 1e-6)
     (True, True)
     """
-    base = planner.score_path(b, path.steer, path.lengths, scenario, config, table=table)
+    base = scoring.score_path(b, path.steer, path.lengths, scenario, config, table=table)
     return _refine(b, scenario, path, config, base, table)
 
 
 def refine_decision(
     b: Belief,
     scenario: Scenario,
-    decision: planner.Decision,
-    config: planner.PlannerConfig,
+    decision: Decision,
+    config: PlannerConfig,
     table=None,
-) -> planner.Decision:
+) -> Decision:
     """The decision with its path refined by :func:`refine_path`, when that is accepted.
 
     The returned decision is self-consistent: ``controls``, ``path``, ``beliefs``, ``reward``
@@ -437,18 +394,18 @@ def refine_decision(
         table: the cost-to-go of the decision (:func:`jaxnav.planner.plan_core`), if any.
 
     Returns:
-        A :class:`jaxnav.planner.Decision`.
+        A :class:`jaxnav.Decision`.
 
     >>> import jax, jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig4a")
-    >>> d = jaxnav.plan(s.belief, s, planner.PlannerConfig(num_durations=32))
-    >>> c = planner.PlannerConfig(num_durations=32, refine=True)
-    >>> table = planner.resolve_table(s, c, None, s.start.dtype)
-    >>> r = jax.jit(refine_decision, static_argnames="config")(s.belief, s, d, c, table)
-    >>> bool(r.reward >= d.reward), planner.STATUS_NAMES[int(r.status)]
+    >>> d = jaxnav.plan(s.belief, s, PlannerConfig(num_durations=32))
+    >>> c = PlannerConfig(num_durations=32, refine=RefineConfig())
+    >>> table = jaxnav.planner.resolve_table(s, c, None, s.start.dtype)
+    >>> r = jax.jit(refine_decision)(s.belief, s, d, c, table)
+    >>> bool(r.reward >= d.reward), Status(int(r.status)).label
     (True, 'modified')
     """
-    base = planner.Scores(
+    base = scoring.Scores(
         controls=decision.controls,
         beliefs=decision.beliefs,
         reward=decision.reward,
@@ -457,20 +414,20 @@ def refine_decision(
         margin=reward_lib.obstacle_margin(
             decision.beliefs.mean,
             decision.beliefs.cov,
-            planner.reward_params(scenario, config.k_sigma),
+            scoring.reward_params(scenario, config.k_sigma),
             config.ellipse,
         ),
         risk=decision.risk,
-        progress=planner.progress(
+        progress=scoring.progress(
             jnp.sum(jnp.abs(decision.path.lengths)), decision.beliefs, scenario, config, table
         ),
     )
     out = _refine(b, scenario, decision.path, config, base, table)
     use = (
         out.accepted
-        & (decision.status != planner.NO_FEASIBLE)
-        & (decision.status != planner.AT_GOAL)
-        & (decision.status != planner.WAIT)
+        & (decision.status != Status.NO_FEASIBLE)
+        & (decision.status != Status.AT_GOAL)
+        & (decision.status != Status.WAIT)
     )
 
     def pick(a, o):
@@ -482,6 +439,6 @@ def refine_decision(
         first_arc=pick(out.durations[0], decision.first_arc),
         reward=pick(out.scores.reward, decision.reward),
         beliefs=jax.tree.map(pick, out.scores.beliefs, decision.beliefs),
-        status=pick(jnp.asarray(planner.MODIFIED, decision.status.dtype), decision.status),
+        status=pick(jnp.asarray(Status.MODIFIED, decision.status.dtype), decision.status),
         risk=pick(out.scores.risk, decision.risk),
     )

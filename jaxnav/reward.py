@@ -1,73 +1,12 @@
 r"""The paper's reward (13), its k-σ / Mahalanobis / radius variants, and a smooth surrogate.
 
-For a predicted belief sequence (means :math:`\hat x_j`, covariances :math:`P_j`,
-:math:`j = 1 \dots N`) the reward of the paper (``PAPER.md`` section 4) is
+For each of the N predicted beliefs: +1 when the mean is in the goal area, −1 per obstacle
+inside the k-σ ellipse inflated (conservatively) by the obstacle and vehicle radii; ellipse
+``"diag"`` (the paper's) or ``"full"`` (Mahalanobis); :func:`obstacle_margin` and a smooth
+surrogate for gradients. Written for ONE candidate (vmap over candidates), jit- and
+vmap-safe, never NaN.
 
-.. math::
-
-    R = \sum_j \Big( [\,\lVert \hat p_j - p_{goal} \rVert^2 \le \varepsilon\,]
-        - \sum_o [\, q_{jo} \le 1 \,] \Big),
-
-where :math:`\hat p_j = (\hat x_j, \hat y_j)` and :math:`q_{jo}` is the squared normalised
-distance of obstacle point :math:`o` from the mean (below). Every obstacle inside the ellipse
-costs −1 (two obstacles inside: −2), and a step that is in the goal area next to an obstacle
-is neutral (paper section 4.2). Boundaries are inclusive (":math:`\le`"), as in the paper.
-
-**Ellipse variants** (static string ``ellipse``). Write :math:`d = p_o - \hat p_j` and let
-:math:`S` be the 2×2 position block of :math:`P_j` and :math:`k` = ``k_sigma``.
-
-* ``"diag"`` (the paper): the axis-aligned k-σ ellipse of :math:`\mathrm{diag}(S)`,
-  :math:`q = d_x^2/(k^2 \sigma_{xx}^2) + d_y^2/(k^2 \sigma_{yy}^2)`. With ``k_sigma = 1`` and
-  zero radii this is computed exactly as the paper writes it (same divisions, bit for bit).
-* ``"full"``: the Mahalanobis ellipse of the full block, :math:`q = d^\top (k^2 S)^{-1} d`.
-
-**Radii.** An obstacle of radius :math:`r_o` touches a vehicle of radius :math:`r_v` when the
-disk of radius :math:`\rho = r_o + r_v` around the obstacle point meets the k-σ ellipse
-:math:`E = \{x : x^\top (k^2 S)^{-1} x \le 1\}`, i.e. when :math:`d \in E \oplus
-\mathrm{disk}(\rho)` (Minkowski sum). That set is not an ellipse; its exact test needs the
-distance to an ellipse (a quartic). jaxnav uses the cheap, *conservative* outer ellipse of
-Kurzhanski and Vályi: for every :math:`p > 0`,
-
-.. math::
-
-    E \oplus \mathrm{disk}(\rho) \subseteq \{x : x^\top Q(p)^{-1} x \le 1\},\qquad
-    Q(p) = (1 + 1/p)\,k^2 S + (1 + p)\,\rho^2 I,
-
-because for every unit direction :math:`u` the support functions satisfy
-:math:`(\sqrt{u^\top k^2 S u} + \rho)^2 \le (1+1/p)\,u^\top k^2 S u + (1+p)\rho^2`
-(Cauchy–Schwarz). jaxnav takes the trace-minimising :math:`p = r/\rho` with the RMS
-semi-axis :math:`r = k\sqrt{\mathrm{tr}\,S / 2}`:
-
-.. math::
-
-    Q = (1 + \rho/r)\,(k^2 S + r\rho I),\qquad
-    A_i^2 = (1 + \rho/r)(a_i^2 + r\rho),\quad a_i = k\sqrt{\lambda_i},
-
-so the inflated semi-axes :math:`A_i` lie along the eigenvectors of :math:`S` without any
-eigenvector being computed (well defined in the isotropic case). The outer ellipse touches
-the exact set in the directions where the k-σ ellipse's support equals :math:`r`, and it is
-*exact* when :math:`\rho = 0` (:math:`Q = k^2 S`) or when the ellipse is a circle
-(:math:`A = a + \rho`). For ``"diag"`` the same formula is applied to :math:`\mathrm{diag}(S)`.
-
-Note: the tempting "semi-axes :math:`a_i + \rho`" ellipse is *not* conservative: by the
-triangle inequality it lies *inside* the Minkowski sum (it misses, e.g., the point
-:math:`(1, 1)` for :math:`a = 1, b \to 0, \rho = 1`), so jaxnav does not use it.
-
-The margin (:func:`obstacle_margin`) is :math:`s = \min_{j,o} \sqrt{d^\top Q^{-1} d}`: the
-nearest obstacle lies on the boundary of the inflated ellipse scaled by :math:`s` about the
-mean, and :math:`s \le 1` iff some obstacle is hit.
-
-All functions here are written for ONE candidate (``means (N, D)``, ``covs (N, D, D)``, the
-first two state components being the position in world units; a
-``Belief`` with a horizon axis passes as ``b.mean, b.cov``) and are meant to be vmapped.
-They are jit- and vmap-safe, keep the float dtype of ``means``/``covs`` (params are cast to
-it), never return NaN, and cost a handful of flops per (step, obstacle) pair: closed-form
-2×2 algebra, no matrix products, no ``eigh``. Numerics: every divisor has the scale of a
-variance (or a length), so results are scale-invariant from variances of about
-``sqrt(finfo.tiny)`` (1e-19 in float32) to well beyond 1e8; below that (and for a zero,
-non-PD covariance, which then acts as a point, or a disk of radius ρ) floors keep the
-results finite. As for any Mahalanobis test, ``"full"`` loses about ``cond(S)·eps`` of
-relative accuracy for very elongated ellipses.
+The method, with its derivation: ``docs/reward.md``.
 """
 
 from typing import NamedTuple
@@ -216,7 +155,7 @@ def _check_inputs(means, covs, ellipse):
 def _geometry(means, covs, params, ellipse):
     """Squared goal distances ``(N,)``, ε, and squared normalised distances ``q (N, M)``.
 
-    ``q[j, o] = d^T Q^{-1} d`` with the inflated shape matrix ``Q`` of the module docstring;
+    ``q[j, o] = d^T Q^{-1} d`` with the inflated shape matrix ``Q`` of ``docs/reward.md``;
     obstacle ``o`` is hit at step ``j`` iff ``q[j, o] <= 1``.
     """
     means, covs, dtype = _check_inputs(means, covs, ellipse)
@@ -283,7 +222,7 @@ def step_rewards(
         R_j = [\lVert \hat p_j - p_{goal}\rVert^2 \le \varepsilon]
               - \textstyle\sum_o [\, d_{jo}^\top Q_{jo}^{-1} d_{jo} \le 1 \,]
 
-    (see the module docstring for :math:`Q`; with ``k_sigma = 1``, zero radii and
+    (see ``docs/reward.md`` for :math:`Q`; with ``k_sigma = 1``, zero radii and
     ``ellipse="diag"`` this is the paper's test
     :math:`d_x^2/\sigma_{xx}^2 + d_y^2/\sigma_{yy}^2 \le 1`).
 

@@ -1,35 +1,12 @@
 r"""Collision probability of a candidate over its whole swept path: an upper bound.
 
-The paper's reward (13) looks at N step ends and a 1-σ ellipse. :func:`collision_bound`
-instead bounds the probability that the vehicle disk touches any obstacle disk at ANY time
-of the horizon, between step ends included, for the Gaussian belief the EKF predicts:
+:func:`collision_bound` bounds the probability that the vehicle disk touches an obstacle
+disk at any time of the horizon: the predicted belief at window midpoints inside each
+step, a Gaussian-against-disk bound per window and obstacle (the smaller of a half-plane
+and a density bound), and a union bound. Written for ONE candidate; jit- and vmap-safe,
+never NaN.
 
-1. **Windows.** Each step is cut into ``K = substeps`` windows of ``Δ = dt / K``. At the
-   midpoint of window k the belief is the exact prediction of the step truncated there
-   (:func:`jaxnav.belief.predict_within`: drive up to that time, then brake). Within the window
-   the vehicle moves at most ``reach`` from that midpoint pose: the time each piece is driven
-   in either half-window times its commanded speed plus three standard deviations of its
-   speed error (at most ``v̄ Δ / 2``); so a touch anywhere in the window implies a touch at
-   the midpoint by a disk inflated by ``reach`` (the 3-σ speed tail, < 0.3 % of steps, is
-   one approximation; the EKF's Gaussian for the true, non-Gaussian pose is the other:
-   with heading standard deviations of 0.3 rad and more its banana-shaped tail can exceed
-   the bound, ``tests/test_risk.py``). A window in which the
-   vehicle is braked throughout adds nothing new (the pose is that of the window before)
-   and is skipped, so standing still costs the risk of the current pose once.
-2. **One Gaussian against one disk** (:func:`disk_bound`). With ``d`` the offset of the
-   obstacle from the mean, ``S`` the 2×2 position covariance and ``ρ`` the summed radii,
-   ``t = (dᵀS⁻¹d − ρ‖S⁻¹d‖) / √(dᵀS⁻¹d)`` is the Mahalanobis distance from the mean to the
-   half-plane through the disk's near side, normal to ``S⁻¹d``, which contains the disk.
-   Hence ``P ≤ Φ(−t) ≤ e^{−t²/2} min(½, 1/(t√(2π)))`` (half-plane, tight for big disks), and
-   ``P ≤ πρ² · max density ≤ ρ²/(2√det S) · e^{−t²/2}`` (tight for disks small against σ,
-   the point walls of the paper's maps). The smaller of the two is used: one exponential.
-3. **Union** over windows and obstacles (Boole), clipped to 1. Disks of a point wall barely
-   overlap, so the sum over obstacles is nearly exact; the sum over windows counts the
-   same near pass in neighbouring windows, which is where the bound is loose (a few times,
-   measured against Monte Carlo in ``tests/test_risk.py`` and ``experiments/calibration.py``).
-
-Written for ONE candidate (vmap over candidates); jit- and vmap-safe, keeps the dtype of
-the belief, never NaN (a zero covariance acts as a point: the bound is then 0 or 1).
+The method, with its derivation: ``docs/risk.md``.
 """
 
 from __future__ import annotations

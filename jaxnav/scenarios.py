@@ -52,6 +52,17 @@ from jaxtyping import Array, Float
 from jaxnav.belief import Belief, check_covariance
 from jaxnav.dynamics import NOISE_MODELS
 
+__all__ = [
+    "Scenario",
+    "builtin_names",
+    "check_scenario",
+    "from_dict",
+    "load",
+    "make_scenario",
+    "save",
+    "to_dict",
+]
+
 _DATA = "data"
 
 

@@ -59,20 +59,22 @@ def uniform_world(obstacles, start=(0.0, 0.0, 0.0), goal=(4.0, 0.0, 0.0), sigma=
 
 
 def blocked_world():
-    """Every position reachable within 3 steps is within one sigma of a grid obstacle.
+    """Every position reachable within 3 steps has an obstacle inside its 1-σ ellipse.
 
-    Grid spacing 0.25: every point is within 0.177 of a node, and sigma = 0.3 covers that.
+    64 obstacles of radius 0.5 on a grid of spacing 1 (nodes at ±0.5 … ±3.5): every point
+    of the square is within 0.71 of a node, inside the ellipse of radius σ + ρ = 0.3 + 0.5;
+    the start is 0.21 clear of the nearest disk.
     """
-    axis = np.arange(-4, 4.01, 0.25)
+    axis = np.arange(-3.5, 3.6, 1.0)
     grid = np.stack(np.meshgrid(axis, axis), -1).reshape(-1, 2)
-    return uniform_world(grid[np.linalg.norm(grid, axis=1) > 0.5], sigma=0.3)
+    return uniform_world(grid, obstacle_radii=np.full(len(grid), 0.5), sigma=0.3)
 
 
-# Padded worlds (tests/test_degenerate.py, tests/test_fuzz.py): plan and simulate compile once
-# per obstacle count, so worlds with fewer obstacles are padded to this count with far-away
-# points. It is blocked_world's count, whose compilations tests/test_planner.py and
-# tests/test_closed_loop.py pay already (with the same config and step limit).
-PADDED_OBSTACLES = 1076
+# Padded worlds: plan and simulate compile once per obstacle count, so the tests' worlds
+# (the paper's included) are padded to this one count with far-away points, which add
+# exactly 0 to the reward, the collision bound and the clearances. It is blocked_world's
+# count.
+PADDED_OBSTACLES = 64
 FAR = 1e3
 """Distance of the padding points from the origin (world units): never inside an ellipse."""
 
@@ -88,6 +90,27 @@ def padded(points, radii=None, count=PADDED_OBSTACLES, offset=(0.0, 0.0)):
         raise ValueError(f"{len(points)} obstacles do not fit in {count}")
     far = np.broadcast_to(np.add(offset, (FAR, -FAR)), (count - len(points), 2))
     return np.concatenate([points, far]), np.concatenate([radii, np.zeros(len(far))])
+
+
+def pad(s, count=PADDED_OBSTACLES):
+    """Scenario ``s`` with far-away obstacles appended up to ``count``, under one name.
+
+    The name and bounds are static (pytree metadata) in a Scenario: ``plan`` compiles anew
+    for each distinct name, so every padded world gets make_scenario's default ones.
+    """
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    points, radii = padded(s.obstacles, s.obstacle_radii, count)
+    dtype = s.obstacles.dtype
+    return dataclasses.replace(
+        s,
+        obstacles=jnp.asarray(points, dtype),
+        obstacle_radii=jnp.asarray(radii, dtype),
+        name="scenario",
+        bounds=None,
+    )
 
 
 BASE = dict(

@@ -28,7 +28,7 @@ from jaxnav import closed_loop as sim
 from jaxnav import reeds_shepp as rs
 from jaxnav import reward as rw
 from jaxnav.belief import Belief
-from jaxnav.planner import PlannerConfig
+from jaxnav.planner import PlannerConfig, RefineConfig
 
 NAN, INF = float("nan"), float("inf")
 
@@ -253,6 +253,14 @@ def config_field(name, what):
     return rf"^PlannerConfig\.{name} {what}"
 
 
+def refine_case(case_id, changes, match):
+    return pytest.param(lambda: RefineConfig(**changes), match, id=f"refine-{case_id}")
+
+
+def refine_field(name, what):
+    return rf"^RefineConfig\.{name}:? ?{what}"
+
+
 CONFIG_CASES = [
     config_case("horizon-zero", dict(horizon=0), config_field("horizon", "must be an int >= 1")),
     config_case("horizon-float", dict(horizon=2.5), config_field("horizon", "must be an int")),
@@ -286,20 +294,34 @@ CONFIG_CASES = [
     ),
     config_case("risk-bool", dict(risk_weight=True), config_field("risk_weight", "must be a num")),
     config_case("risk-nan", dict(risk_weight=NAN), config_field("risk_weight", "must be finite")),
-    config_case("temperature-bool", dict(refine_temperature=False), "refine_temperature must be a"),
-    config_case("time-weight-bool", dict(refine_time_weight=True), "refine_time_weight must be a"),
-    config_case("time-weight-neg", dict(refine_time_weight=-1.0), "refine_time_weight must be fin"),
-    config_case("time-weight-nan", dict(refine_time_weight=NAN), "refine_time_weight must be fin"),
-    config_case("goal-weight-neg", dict(refine_goal_weight=-1.0), "refine_goal_weight must be fin"),
-    config_case("goal-weight-nan", dict(refine_goal_weight=NAN), "refine_goal_weight must be fin"),
-    config_case("goal-weight-bool", dict(refine_goal_weight=False), "refine_goal_weight must be a"),
-    config_case("refine-text", dict(refine="yes"), config_field("refine", "must be a bool")),
-    config_case("refine-int", dict(refine=1), config_field("refine", "must be a bool")),
-    config_case("optimizer", dict(refine_optimizer="newton"), "refine_optimizer: unknown optax"),
-    config_case("optimizer-2", dict(refine_optimizer="no_such_optimiser"), "refine_optimizer"),
-    config_case("steps-zero", dict(refine_steps=0), config_field("refine_steps", "must be an int")),
-    config_case("steps-bool", dict(refine_steps=False), config_field("refine_steps", "must be")),
-    config_case("rate-zero", dict(refine_learning_rate=0.0), "refine_learning_rate must be fin"),
+    config_case("refine-bool", dict(refine=True), config_field("refine", "must be a RefineConf")),
+    config_case("refine-text", dict(refine="yes"), config_field("refine", "must be a RefineConf")),
+    refine_case(
+        "temperature-bool", dict(temperature=False), refine_field("temperature", "must be a")
+    ),
+    refine_case(
+        "time-weight-bool", dict(time_weight=True), refine_field("time_weight", "must be a")
+    ),
+    refine_case(
+        "time-weight-neg", dict(time_weight=-1.0), refine_field("time_weight", "must be fin")
+    ),
+    refine_case(
+        "time-weight-nan", dict(time_weight=NAN), refine_field("time_weight", "must be fin")
+    ),
+    refine_case(
+        "goal-weight-neg", dict(goal_weight=-1.0), refine_field("goal_weight", "must be fin")
+    ),
+    refine_case(
+        "goal-weight-nan", dict(goal_weight=NAN), refine_field("goal_weight", "must be fin")
+    ),
+    refine_case(
+        "goal-weight-bool", dict(goal_weight=False), refine_field("goal_weight", "must be a")
+    ),
+    refine_case("optimizer", dict(optimizer="newton"), "optimizer: unknown optax"),
+    refine_case("optimizer-2", dict(optimizer="no_such_optimiser"), refine_field("optimizer", "")),
+    refine_case("steps-zero", dict(steps=0), refine_field("steps", "must be an int")),
+    refine_case("steps-bool", dict(steps=False), refine_field("steps", "must be")),
+    refine_case("rate-zero", dict(learning_rate=0.0), refine_field("learning_rate", "must be fin")),
 ]
 
 
@@ -396,6 +418,8 @@ SIMULATE_CASES = [
         max_steps=False,
     ),
     sim_case("max-steps-zero", "max_steps must be an int >= 1", KEYS, many=True, max_steps=0),
+    sim_case("keys-empty", "keys: an empty batch", KEYS[:0], many=True),
+    sim_case("keys-raw-empty", "keys: an empty batch", jnp.zeros((0, 2), jnp.uint32), many=True),
     sim_case("one-key", r"keys must be a batch of PRNG keys .*shape \(\)", KEY, many=True),
     sim_case("int-keys", "keys must be a batch of PRNG keys", jnp.arange(3), many=True),
     sim_case("raw-key", "keys must be a batch", jax.random.PRNGKey(0), many=True),

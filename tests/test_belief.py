@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy import stats
 
-from jaxnav import belief, dynamics
+from jaxnav import baseline, belief, dynamics
 from jaxnav.belief import Belief
 
 MODELS = dynamics.MODELS
@@ -83,6 +83,27 @@ def test_matches_filterpy_ekf(model, pieces):
             b = _update(b, jnp.asarray(z), jnp.asarray(R), None if k % 2 else jnp.asarray(H))
         assert_close(b.mean, ekf.x[:, 0])
         assert_close(b.cov, ekf.P)
+
+
+@pytest.mark.parametrize("turns", [-2, -1, 1, 3])
+def test_a_heading_measured_in_another_turn_gives_the_same_update(turns):
+    """The heading innovation is wrapped: a reading off by whole turns changes nothing
+    (beyond the rounding of 2π·turns); rows of H that mix the heading are not wrapped."""
+    b = belief.Belief(jnp.array([1.0, 2.0, 3.0]), jnp.diag(jnp.array([0.04, 0.05, 0.02])))
+    R = 0.01 * jnp.eye(3)
+    z = jnp.array([1.1, 1.9, -3.1])  # 0.183 rad from the estimate across ±π
+    base = _update(b, z + jnp.array([0, 0, 2 * np.pi]), R)
+    other = _update(b, z + jnp.array([0, 0, 2 * np.pi * (turns + 1)]), R)
+    np.testing.assert_allclose(other.mean, base.mean, rtol=0, atol=1e-12 * (1 + abs(turns)))
+    np.testing.assert_array_equal(other.cov, base.cov)
+    # within π of the estimate: the plain innovation, a heading correction of K (z - m)
+    gain = 0.02 / (0.02 + 0.01)
+    np.testing.assert_allclose(base.mean[2], 3.0 + gain * (z[2] + 2 * np.pi - 3.0), rtol=1e-13)
+    # a row (0, 1, 1) observes y + θ: a sum, not a heading, so it is not wrapped
+    H = jnp.array([[1.0, 0, 0], [0, 1.0, 1.0]])
+    plain = _update(b, jnp.array([1.0, 5.0]), R[:2, :2], H)
+    shifted = _update(b, jnp.array([1.0, 5.0 + 2 * np.pi]), R[:2, :2], H)
+    assert not np.allclose(plain.mean, shifted.mean, atol=1e-3)
 
 
 def _information_filter_update(m, P, z, R):
@@ -333,10 +354,24 @@ def test_dtype_is_kept(model, pieces, dtype):
     # Q, R, z as NumPy float64 must not promote a float32 belief
     Q, R = _random_cov(rng, 2, 0.1), _random_cov(rng, 3, 0.1)
     z = np.asarray(b64.mean) + 0.1
+    # references: the NumPy baseline (predict) and a NumPy Joseph update, in float64
+    m64, P64 = np.asarray(b64.mean), np.asarray(b64.cov)
+
+    def numpy_predict(m, P, control):
+        rows = np.atleast_2d(np.asarray(control, float))
+        rows = np.column_stack([rows, np.ones(len(rows))]) if rows.shape[1] == 2 else rows
+        return baseline.predict(m, P, rows, 0.5, Q, model)
+
+    K = P64 @ np.linalg.inv(P64 + R)
+    IK = np.eye(3) - K
+    rolled, (m, P) = [], (m64, P64)
+    for control in us:
+        m, P = numpy_predict(m, P, control)
+        rolled.append((m, P))
     cases = [
-        (_predict(b, u, 0.5, Q, model=model), _predict(b64, u, 0.5, Q, model=model)),
-        (_update(b, z, R), _update(b64, z, R)),
-        (_rollout(b, us, 0.5, Q, model=model), _rollout(b64, us, 0.5, Q, model=model)),
+        (_predict(b, u, 0.5, Q, model=model), numpy_predict(m64, P64, u)),
+        (_update(b, z, R), (m64 + K @ (z - m64), IK @ P64 @ IK.T + K @ R @ K.T)),
+        (_rollout(b, us, 0.5, Q, model=model), [np.stack(x) for x in zip(*rolled, strict=True)]),
     ]
     for got, ref in cases:
         for g, r in zip(got, ref, strict=True):

@@ -11,14 +11,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import padded, uniform_world
+from helpers import PADDED_OBSTACLES, padded, uniform_world
 
 import jaxnav
-from jaxnav import dynamics, planner, risk, scenarios
+from jaxnav import dynamics, planner, risk, scenarios, scoring
 from jaxnav import reeds_shepp as rs
 from jaxnav.planner import PlannerConfig
+from jaxnav.status import Status
 
-COUNT = 64
 # The rule's mechanics against oracles written here: the Reeds-Shepp cost-to-go and the
 # open-loop bound (tests/test_navigation.py checks the lattice and the expected updates).
 CHANCE = PlannerConfig(
@@ -29,7 +29,7 @@ SEQUENTIAL = dataclasses.replace(CHANCE, rule="sequential")
 
 
 def world(points, radii=None, sigma=0.1, **kw):
-    obstacles, radii = padded(points, radii, count=COUNT)
+    obstacles, radii = padded(points, radii)
     return uniform_world(obstacles, obstacle_radii=radii, sigma=sigma, vehicle_radius=0.1, **kw)
 
 
@@ -58,13 +58,13 @@ def test_chance_picks_the_least_progress_within_budget_brute_force():
     moves = np.asarray(jnp.sum(jnp.abs(sc.controls[:, 0, :, 0]) * sc.controls[:, 0, :, 2], 1) > 0)
     feasible = np.asarray(cs.valid) & moves & (np.asarray(bound) <= CHANCE.risk_budget)
     assert feasible.sum() == int(d.num_feasible) > 0
-    assert int(d.status) in (planner.REFERENCE, planner.MODIFIED)
+    assert int(d.status) in (Status.REFERENCE, Status.MODIFIED)
     assert float(d.risk) <= CHANCE.risk_budget
     best = progress[feasible].min()
     tied = feasible & (progress <= best + 1e-9)  # equal paths from two families: lower risk
     np.testing.assert_allclose(float(d.risk), np.asarray(bound)[tied].min(), rtol=1e-9)
     np.testing.assert_allclose(
-        float(planner.progress(jnp.sum(jnp.abs(d.path.lengths)), d.beliefs, s, CHANCE)),
+        float(scoring.progress(jnp.sum(jnp.abs(d.path.lengths)), d.beliefs, s, CHANCE)),
         progress[feasible].min(),
         rtol=1e-9,
     )
@@ -99,11 +99,11 @@ def test_a_wall_crossed_between_step_ends_is_avoided_by_chance_not_by_the_paper(
 def test_no_feasible_move_waits_and_reports_it():
     """Surrounded at 0.6 m: every moving candidate exceeds the budget, standing still does
     not: the decision is to wait, braked for the whole horizon (controls all zero)."""
-    angles = np.linspace(0, 2 * np.pi, COUNT, endpoint=False)
+    angles = np.linspace(0, 2 * np.pi, PADDED_OBSTACLES, endpoint=False)
     ring = 0.6 * np.column_stack([np.cos(angles), np.sin(angles)])
     s = world(ring, goal=(4.0, 0.0, 0.0), sigma=0.1)
     d = planner.plan(s.belief, s, CHANCE)
-    assert int(d.status) == planner.WAIT and int(d.num_feasible) == 0
+    assert int(d.status) == Status.WAIT and int(d.num_feasible) == 0
     assert float(d.risk) <= CHANCE.risk_budget
     np.testing.assert_array_equal(np.asarray(d.controls[:, :, :2]), 0.0)
     stop_risk = risk.collision_bound(s.belief, d.controls, 1.0, s)
@@ -121,10 +121,10 @@ def test_a_decision_that_is_not_no_feasible_always_moves():
         s = world(rng.uniform([0.5, -2.0], [4.0, 2.0], (10, 2)), goal=(4.0, 0.0, 0.0), sigma=0.2)
         d = planner.plan(s.belief, s, CHANCE)
         driven = float(jnp.sum(jnp.abs(d.controls[0, :, 0]) * d.controls[0, :, 2]))
-        if int(d.status) in (planner.REFERENCE, planner.MODIFIED):
+        if int(d.status) in (Status.REFERENCE, Status.MODIFIED):
             assert driven > 0 and float(d.risk) <= CHANCE.risk_budget
         else:
-            assert int(d.status) in (planner.NO_FEASIBLE, planner.WAIT) and driven == 0
+            assert int(d.status) in (Status.NO_FEASIBLE, Status.WAIT) and driven == 0
 
 
 def test_a_larger_budget_never_makes_less_progress():
@@ -132,10 +132,10 @@ def test_a_larger_budget_never_makes_less_progress():
     progress = []
     for budget in (1e-4, 1e-3, 1e-2, 0.1):
         d = planner.plan(s.belief, s, dataclasses.replace(CHANCE, risk_budget=budget))
-        assert float(d.risk) <= budget or int(d.status) == planner.NO_FEASIBLE
-        if int(d.status) != planner.NO_FEASIBLE:
+        assert float(d.risk) <= budget or int(d.status) == Status.NO_FEASIBLE
+        if int(d.status) != Status.NO_FEASIBLE:
             length = jnp.sum(jnp.abs(d.path.lengths))
-            progress.append(float(planner.progress(length, d.beliefs, s, CHANCE)))
+            progress.append(float(scoring.progress(length, d.beliefs, s, CHANCE)))
     assert progress and all(b <= a + 1e-9 for a, b in itertools.pairwise(progress))
 
 
@@ -156,7 +156,7 @@ def test_bad_risk_substeps_is_refused():
 def test_a_braked_vehicle_holds_its_true_pose_in_closed_loop(noise):
     """Nothing is feasible, the fallback (standing still) is executed three times: with the
     actuator noise drawn every step, the true pose does not move at all."""
-    angles = np.linspace(0, 2 * np.pi, COUNT, endpoint=False)
+    angles = np.linspace(0, 2 * np.pi, PADDED_OBSTACLES, endpoint=False)
     ring = 0.6 * np.column_stack([np.cos(angles), np.sin(angles)])
     s = dataclasses.replace(world(ring, goal=(4.0, 0.0, 0.0), sigma=0.1), noise_model=noise)
     ep = jaxnav.simulate(jax.random.key(1), s, CHANCE, max_steps=3, stop_on_infeasible=False)

@@ -8,8 +8,8 @@ from helpers import blocked_world
 
 from jaxnav import closed_loop as sim
 from jaxnav import scenarios
-from jaxnav.closed_loop import COLLISION, GOAL, OUTCOME_NAMES, STEP_LIMIT
-from jaxnav.planner import NO_FEASIBLE, PlannerConfig
+from jaxnav.planner import PlannerConfig
+from jaxnav.status import Outcome, Status
 
 CONFIG = PlannerConfig(num_durations=32, rule="sequential")
 MAX_STEPS = 25
@@ -49,15 +49,30 @@ def test_vmap_over_keys_equals_single_runs(batch):
             np.testing.assert_allclose(a, b[i], rtol=1e-9, atol=1e-12)
 
 
+def test_a_shorter_step_limit_reuses_the_program_and_cuts_the_same_episode(batch):
+    """max_steps is traced: limits up to 64 share one program. An episode cut at k steps
+    is the full one's first k steps, ending with STEP_LIMIT."""
+    keys = jax.random.split(jax.random.key(3), 6)
+    compiled = sim._simulate_many_jit._cache_size()
+    k = int(np.min(np.asarray(batch.metrics.steps))) - 1
+    cut = sim.simulate_many(keys, open_world(), CONFIG, max_steps=k)
+    assert sim._simulate_many_jit._cache_size() == compiled
+    assert cut.means.shape == (6, k + 1, 3) and cut.controls.shape[1] == k
+    np.testing.assert_array_equal(cut.metrics.outcome, Outcome.STEP_LIMIT)
+    np.testing.assert_array_equal(cut.metrics.steps, k)
+    np.testing.assert_array_equal(cut.means, batch.means[:, : k + 1])
+    np.testing.assert_array_equal(cut.controls, batch.controls[:, :k])
+
+
 def test_open_world_episodes_reach_the_goal_with_consistent_metrics(batch):
     m = batch.metrics
-    assert np.all(np.asarray(m.outcome) == GOAL)
+    assert np.all(np.asarray(m.outcome) == Outcome.GOAL)
     assert np.all(np.asarray(m.success)) and not np.any(np.asarray(m.collision))
     steps = np.asarray(m.steps)
     np.testing.assert_allclose(m.time, steps * CONFIG.dt)
     for i, n in enumerate(steps):
         statuses = np.asarray(batch.statuses[i])
-        assert np.all(statuses[:n] >= 0) and statuses[n] == 3  # the AT_GOAL decision
+        assert np.all(statuses[:n] >= 0) and statuses[n] == Status.AT_GOAL
         assert np.all(statuses[n + 1 :] == -1)
         # commanded distance: |v| * fraction * dt over the executed pieces
         us = np.asarray(batch.controls[i, :n])
@@ -93,7 +108,7 @@ def test_collision_between_step_ends_is_detected_and_never_a_success():
     )
     ep = sim.simulate(jax.random.key(0), s, CONFIG, max_steps=MAX_STEPS)
     assert int(ep.statuses[0]) == 0  # the Reeds-Shepp optimum (a straight) was free
-    assert int(ep.metrics.outcome) == COLLISION
+    assert int(ep.metrics.outcome) == Outcome.COLLISION
     assert bool(ep.metrics.collision) and not bool(ep.metrics.success)
     assert int(ep.metrics.steps) == 2
     np.testing.assert_allclose(ep.metrics.min_clearance, 0.25 - 0.3, atol=1e-3)
@@ -102,14 +117,14 @@ def test_collision_between_step_ends_is_detected_and_never_a_success():
 def test_blocked_start_ends_with_no_feasible_or_keeps_the_fallback():
     s = blocked_world()
     ep = sim.simulate(jax.random.key(1), s, CONFIG, max_steps=MAX_STEPS)
-    assert OUTCOME_NAMES[int(ep.metrics.outcome)] == "no_feasible"
-    assert int(ep.metrics.steps) == 0 and int(ep.statuses[0]) == NO_FEASIBLE
+    assert Outcome(int(ep.metrics.outcome)) == Outcome.NO_FEASIBLE
+    assert int(ep.metrics.steps) == 0 and int(ep.statuses[0]) == Status.NO_FEASIBLE
     kept = sim.simulate(jax.random.key(1), s, CONFIG, max_steps=MAX_STEPS, stop_on_infeasible=False)
     # the fallback (stand still) is executed: the velocity error alone moves the vehicle
     statuses = np.asarray(kept.statuses[: int(kept.metrics.steps)])
-    assert np.all(statuses == NO_FEASIBLE) and len(statuses) > 0
-    assert int(kept.metrics.outcome) in (STEP_LIMIT, COLLISION)
-    if int(kept.metrics.outcome) == STEP_LIMIT:
+    assert np.all(statuses == Status.NO_FEASIBLE) and len(statuses) > 0
+    assert int(kept.metrics.outcome) in (Outcome.STEP_LIMIT, Outcome.COLLISION)
+    if int(kept.metrics.outcome) == Outcome.STEP_LIMIT:
         assert int(kept.metrics.steps) == MAX_STEPS
 
 

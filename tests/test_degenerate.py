@@ -23,11 +23,12 @@ import pytest
 from helpers import FAR, PADDED_OBSTACLES, RS_FLOAT32, padded, tol, uniform_world
 
 import jaxnav
-from jaxnav import baseline, planner
+from jaxnav import baseline, scoring
 from jaxnav import closed_loop as sim
 from jaxnav import reeds_shepp as rs
 from jaxnav import reward as rw
-from jaxnav.planner import AT_GOAL, MODIFIED, NO_FEASIBLE, REFERENCE, PlannerConfig
+from jaxnav.planner import PlannerConfig
+from jaxnav.status import Outcome, Status
 
 SEQ = PlannerConfig(num_durations=32, rule="sequential")  # = tests/test_closed_loop.CONFIG
 PLAN = dataclasses.replace(SEQ, fallback="best")
@@ -53,7 +54,7 @@ def world(points=(), radii=None, *, pad=True, shift=(0.0, 0.0), **kw):
 
 
 def params(s):
-    return planner.reward_params(s, SEQ.k_sigma)
+    return scoring.reward_params(s, SEQ.k_sigma)
 
 
 def recomputed_reward(d, s):
@@ -69,7 +70,7 @@ def assert_finite(tree):
 
 
 def outcome(ep) -> str:
-    return sim.OUTCOME_NAMES[int(ep.metrics.outcome)]
+    return Outcome(int(ep.metrics.outcome)).label
 
 
 # ---------------------------------------------------------------------------------------
@@ -77,7 +78,7 @@ def outcome(ep) -> str:
 
 
 def test_start_equals_goal_is_done_at_once():
-    """The first decision is AT_GOAL, to stand still (+1 at each of the N steps: the mean
+    """The first decision is Status.AT_GOAL, to stand still (+1 at each of the N steps: the mean
     stays in the goal area, no obstacle near); it is not executed: success after 0 steps."""
     pose = (1.0, 2.0, 0.3)
     s = world(start=pose, goal=pose)
@@ -87,7 +88,7 @@ def test_start_equals_goal_is_done_at_once():
     assert int(m.steps) == 0 and float(m.time) == 0.0 and float(m.path_length) == 0.0
     assert int(m.cusps) == 0
     statuses = np.asarray(ep.statuses)
-    assert statuses[0] == AT_GOAL and np.all(statuses[1:] == -1)  # decided once
+    assert statuses[0] == Status.AT_GOAL and np.all(statuses[1:] == -1)  # decided once
     assert float(ep.rewards[0]) == N and float(ep.first_arcs[0]) == 0.0
     np.testing.assert_array_equal(ep.controls, 0.0)  # nothing executed
     np.testing.assert_array_equal(ep.true_poses, np.broadcast_to(ep.true_poses[0], (T + 1, 3)))
@@ -113,7 +114,7 @@ def test_start_inside_an_obstacle_ellipse_is_not_scored():
     start_score = rw.step_rewards(s.start[None], s.start_cov[None], params(s))
     assert float(start_score[0]) == -1.0
     d = jaxnav.plan(s.belief, s, PLAN)
-    assert int(d.status) == REFERENCE and int(d.num_feasible) >= 1
+    assert int(d.status) == Status.REFERENCE and int(d.num_feasible) >= 1
     assert float(d.reward) == recomputed_reward(d, s) == 0.0
     margin = rw.obstacle_margin(d.beliefs.mean, d.beliefs.cov, params(s))
     assert float(margin) > 1
@@ -129,7 +130,7 @@ def test_start_overlapping_an_obstacle_is_a_collision_before_any_decision():
     """
     s = world([[0.05, 0.0]], radii=[1.0])
     d = jaxnav.plan(s.belief, s, PLAN)
-    assert int(d.status) == NO_FEASIBLE and int(d.num_feasible) == 0
+    assert int(d.status) == Status.NO_FEASIBLE and int(d.num_feasible) == 0
     assert float(d.reward) == recomputed_reward(d, s) < 0
 
     ep = jaxnav.simulate(KEY, s, SEQ, max_steps=T)
@@ -168,18 +169,19 @@ def enclosed_world():
     axis = np.arange(-half, half, 0.25)
     grid = np.stack(np.meshgrid(axis, axis), -1).reshape(-1, 2)
     band = np.array([tau0, 0.0]) + grid[np.linalg.norm(grid, axis=1) > 0.6]
-    return world(band, goal=(tau0, 0.0, 0.0), sigma=1e-3, vehicle_radius=0.2)
+    # 510 nodes: more than PADDED_OBSTACLES, so these tests share their own programs
+    return world(band, goal=(tau0, 0.0, 0.0), sigma=1e-3, vehicle_radius=0.2, pad=False)
 
 
 def test_enclosed_goal_episode_ends_with_no_feasible():
-    """stop_on_infeasible=True: the first decision is NO_FEASIBLE and ends the episode."""
+    """stop_on_infeasible=True: the first decision is Status.NO_FEASIBLE and ends the episode."""
     ep = jaxnav.simulate(KEY, enclosed_world(), SEQ, max_steps=T)
     m = ep.metrics
     assert outcome(ep) == "no_feasible"
     assert not bool(m.success) and not bool(m.collision)
     assert int(m.steps) == 0 and float(m.path_length) == 0.0
     statuses = np.asarray(ep.statuses)
-    assert statuses[0] == NO_FEASIBLE and np.all(statuses[1:] == -1)
+    assert statuses[0] == Status.NO_FEASIBLE and np.all(statuses[1:] == -1)
     # the recorded decision is the fallback "stop": standing still, inside no ellipse
     assert float(ep.rewards[0]) == 0.0 and float(ep.first_arcs[0]) == 0.0
 
@@ -192,7 +194,7 @@ def test_enclosed_goal_without_stopping_ends_at_the_step_limit():
     assert outcome(ep) == "step_limit" and int(m.steps) == T
     assert not bool(m.success) and not bool(m.collision) and float(m.min_clearance) > 0
     np.testing.assert_allclose(m.time, T * SEQ.dt)
-    np.testing.assert_array_equal(ep.statuses, NO_FEASIBLE)
+    np.testing.assert_array_equal(ep.statuses, Status.NO_FEASIBLE)
     # every decision executed the fallback: zero velocity for the whole step
     np.testing.assert_array_equal(np.asarray(ep.controls)[..., :2], 0.0)
     assert float(m.path_length) == 0.0
@@ -233,12 +235,12 @@ def numpy_candidate_scores(s, config, ref):
 
 
 def test_enclosed_goal_with_fallback_best_returns_the_highest_reward_candidate():
-    """Fallback "best": NO_FEASIBLE still, and the decision (what simulate would execute) is
+    """Fallback "best": Status.NO_FEASIBLE still, and the decision (what simulate would execute) is
     the candidate of highest reward, ties to the one nearest the goal (the NumPy baseline's
     scores of the same candidates are the reference)."""
     s = enclosed_world()
     d = jaxnav.plan(s.belief, s, PLAN)
-    assert int(d.status) == NO_FEASIBLE and int(d.num_feasible) == 0
+    assert int(d.status) == Status.NO_FEASIBLE and int(d.num_feasible) == 0
     assert_finite(d)
     scores = numpy_candidate_scores(s, PLAN, d.reference)
     assert np.all(scores[:, 0] < 0)  # the NumPy baseline agrees: nothing feasible
@@ -260,7 +262,7 @@ def test_no_obstacles_takes_the_reference_path_to_the_goal():
     s = world(goal=GOAL_IN_REACH, pad=False)
     assert s.obstacles.shape == (0, 2)
     d = jaxnav.plan(s.belief, s, PLAN)
-    assert int(d.status) == REFERENCE and int(d.family) == 0
+    assert int(d.status) == Status.REFERENCE and int(d.family) == 0
     np.testing.assert_array_equal(d.path.lengths[:5], d.reference.lengths)
     assert float(d.path.lengths[5]) == 0.0 and float(d.first_arc) == float(d.reference_first_arc)
     # the predicted mean ends on the goal (the path reaches it), and the reward counts
@@ -273,7 +275,7 @@ def test_no_obstacles_takes_the_reference_path_to_the_goal():
 
 
 def test_far_obstacles_change_nothing():
-    """PADDED_OBSTACLES (1076) points 1e3 away: the same decision, bit for bit."""
+    """PADDED_OBSTACLES (64) points 1e3 away: the same decision, bit for bit."""
     none = world(goal=GOAL_IN_REACH, pad=False)
     far = world(goal=GOAL_IN_REACH)
     assert far.obstacles.shape == (PADDED_OBSTACLES, 2)
@@ -309,7 +311,7 @@ def test_huge_coordinates_give_the_same_decision():
     """
     base = world(NEAR, NEAR_RADII)
     d = jaxnav.plan(base.belief, base, PLAN)
-    assert int(d.status) == MODIFIED  # the obstacles matter in this world
+    assert int(d.status) == Status.MODIFIED  # the obstacles matter in this world
     moved = world(NEAR, NEAR_RADII, shift=SHIFT)
     shift3 = np.array([*SHIFT, 0.0])
     for dtype, first_arc_tol, mean_atol in [
@@ -337,13 +339,13 @@ def test_huge_uncertainty_is_reported_infeasible_without_nan():
     scores -2 N, so does the best one returned, and the episode stops at once."""
     s = world(NEAR, NEAR_RADII, sigma=1e2)
     d = jaxnav.plan(s.belief, s, PLAN)
-    assert int(d.status) == NO_FEASIBLE and int(d.num_feasible) == 0
+    assert int(d.status) == Status.NO_FEASIBLE and int(d.num_feasible) == 0
     assert_finite(d)
     assert float(d.reward) == -N * len(NEAR) == recomputed_reward(d, s)
 
     ep = jaxnav.simulate(KEY, s, SEQ, max_steps=T)
     assert outcome(ep) == "no_feasible" and int(ep.metrics.steps) == 0
-    assert int(ep.statuses[0]) == NO_FEASIBLE
+    assert int(ep.statuses[0]) == Status.NO_FEASIBLE
     assert float(ep.rewards[0]) == -N * len(NEAR)  # standing still scores the same
     assert_finite(ep)
 
@@ -372,7 +374,7 @@ def test_tiny_uncertainty_decides_deterministically():
     dist = np.linalg.norm(means[:, None, :] - np.asarray(s.obstacles)[None], axis=-1)
     hits = dist <= np.asarray(s.obstacle_radii)[None] + float(s.vehicle_radius)
     assert float(d.reward) == in_goal.sum() - hits.sum()
-    assert int(d.status) in (REFERENCE, MODIFIED) and float(d.reward) >= 0
+    assert int(d.status) in (Status.REFERENCE, Status.MODIFIED) and float(d.reward) >= 0
     other = world(NEAR, NEAR_RADII, sigma=1e-7)
     d7 = jaxnav.plan(other.belief, other, PLAN)
     assert int(d7.status) == int(d.status) and int(d7.num_feasible) == int(d.num_feasible)
@@ -385,7 +387,7 @@ def test_tiny_uncertainty_episode_drives_the_straight_exactly():
     ep = jaxnav.simulate(KEY, world(sigma=1e-9), SEQ, max_steps=T)
     m = ep.metrics
     assert outcome(ep) == "goal" and int(m.steps) == 4
-    assert np.all(np.asarray(ep.statuses[:4]) == REFERENCE)
+    assert np.all(np.asarray(ep.statuses[:4]) == Status.REFERENCE)
     # commanded lengths follow the estimated means, which are off by O(std) = O(1e-9)
     np.testing.assert_allclose(m.path_length, 4.0, rtol=0, atol=1e-8)
     assert float(m.goal_error) < 1e-6 and int(m.cusps) == 0

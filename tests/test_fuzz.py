@@ -23,12 +23,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import jaxnav
-from jaxnav import closed_loop as sim
-from jaxnav import planner
+from jaxnav import planner, scoring
 from jaxnav import reward as rw
 from jaxnav.belief import Belief
-from jaxnav.planner import AT_GOAL, MODIFIED, NO_FEASIBLE, REFERENCE, PlannerConfig
+from jaxnav.planner import PlannerConfig
 from jaxnav.scenarios import make_scenario
+from jaxnav.status import Outcome, Status
 
 # The configs of tests/test_degenerate.py: simulate with fallback "stop", plan with "best".
 SEQ = PlannerConfig(num_durations=32, rule="sequential")
@@ -89,24 +89,24 @@ def assert_consistent_decision(d, b, s):
     """A decision's status, feasible count, reward and controls agree with each other."""
     assert_finite(d)
     status = int(d.status)
-    assert status in (REFERENCE, MODIFIED, NO_FEASIBLE, AT_GOAL)
+    assert status in (Status.REFERENCE, Status.MODIFIED, Status.NO_FEASIBLE, Status.AT_GOAL)
     assert 0 <= int(d.num_feasible) <= planner.num_candidates(PLAN)
     # the reward reported is that of the returned controls' predicted beliefs
-    params = planner.reward_params(s.astype(d.controls.dtype), PLAN.k_sigma)
+    params = scoring.reward_params(s.astype(d.controls.dtype), PLAN.k_sigma)
     assert float(d.reward) == float(rw.reward(d.beliefs.mean, d.beliefs.cov, params))
     assert float(d.reward) == round(float(d.reward))
     # at the goal exactly when the belief mean is in the goal area (same dtype as plan)
     mean = np.asarray(b.mean, d.controls.dtype)
     goal = np.asarray(s.goal, d.controls.dtype)
     in_goal = np.sum((mean[:2] - goal[:2]) ** 2) <= np.asarray(s.goal_eps, d.controls.dtype)
-    assert (status == AT_GOAL) == bool(in_goal)
-    if status != AT_GOAL:
-        assert (status == NO_FEASIBLE) == (int(d.num_feasible) == 0)
-    if status in (REFERENCE, MODIFIED):
+    assert (status == Status.AT_GOAL) == bool(in_goal)
+    if status != Status.AT_GOAL:
+        assert (status == Status.NO_FEASIBLE) == (int(d.num_feasible) == 0)
+    if status in (Status.REFERENCE, Status.MODIFIED):
         assert float(d.reward) >= 0
-    if status == NO_FEASIBLE:  # fallback "best": the best candidate, still below 0
+    if status == Status.NO_FEASIBLE:  # fallback "best": the best candidate, still below 0
         assert float(d.reward) < 0
-    if status == AT_GOAL:  # done: stand still
+    if status == Status.AT_GOAL:  # done: stand still
         np.testing.assert_array_equal(d.controls[..., :2], 0.0)
     fractions = np.asarray(d.controls[..., 2], np.float64)
     assert np.all(fractions >= 0) and np.all(fractions <= 1)
@@ -133,22 +133,22 @@ def test_simulate_terminates_with_consistent_metrics(scenario, seed, stop):
     assert_finite(ep)
     m = ep.metrics
     outcome, steps = int(m.outcome), int(m.steps)
-    assert outcome in (sim.GOAL, sim.COLLISION, sim.NO_FEASIBLE, sim.STEP_LIMIT)
-    assert bool(m.success) == (outcome == sim.GOAL)
-    assert bool(m.collision) == (outcome == sim.COLLISION) == (float(m.min_clearance) < 0)
+    assert outcome in (Outcome.GOAL, Outcome.COLLISION, Outcome.NO_FEASIBLE, Outcome.STEP_LIMIT)
+    assert bool(m.success) == (outcome == Outcome.GOAL)
+    assert bool(m.collision) == (outcome == Outcome.COLLISION) == (float(m.min_clearance) < 0)
     assert not (bool(m.success) and bool(m.collision))
     assert 0 <= steps <= T and float(m.time) == steps * SEQ.dt
-    assert (outcome == sim.STEP_LIMIT) == (steps == T and outcome != sim.COLLISION)
+    assert (outcome == Outcome.STEP_LIMIT) == (steps == T and outcome != Outcome.COLLISION)
     if not stop:
-        assert outcome != sim.NO_FEASIBLE
+        assert outcome != Outcome.NO_FEASIBLE
     statuses = np.asarray(ep.statuses)
     # one decision per executed step, and the final one (if any) that ended the episode
     assert np.all(statuses[:steps] >= 0) and np.all(statuses[steps + 1 :] == -1)
-    if outcome == sim.GOAL:
-        assert statuses[steps] == AT_GOAL
-    if outcome == sim.NO_FEASIBLE:
-        assert statuses[steps] == NO_FEASIBLE
-    assert np.all(statuses[:steps] != AT_GOAL)  # AT_GOAL ends the episode
+    if outcome == Outcome.GOAL:
+        assert statuses[steps] == Status.AT_GOAL
+    if outcome == Outcome.NO_FEASIBLE:
+        assert statuses[steps] == Status.NO_FEASIBLE
+    assert np.all(statuses[:steps] != Status.AT_GOAL)  # Status.AT_GOAL ends the episode
     us = np.asarray(ep.controls)
     np.testing.assert_array_equal(us[steps:], 0.0)  # nothing executed after the end
     driven = np.sum(np.abs(us[..., 0]) * us[..., 2]) * SEQ.dt

@@ -13,9 +13,9 @@ import jaxnav
 from jaxnav import belief as belief_lib
 from jaxnav import cli, dynamics, mppi, scenarios, sweep
 from jaxnav.belief import Belief
-from jaxnav.closed_loop import GOAL
 from jaxnav.mppi import MPPIConfig
-from jaxnav.planner import AT_GOAL, MODIFIED, PlannerConfig
+from jaxnav.planner import PlannerConfig
+from jaxnav.status import Outcome, Status
 
 SIGMA = 0.05
 CONFIG = MPPIConfig(rollouts=64, horizon_time=4.0)
@@ -132,7 +132,7 @@ def test_decision_shapes_limits_and_the_warm_start_shift(decisions):
 
 def test_status_and_feasible_count_from_the_start_the_goal_and_an_obstacle(decisions):
     d, _ = decisions
-    assert np.asarray(d.status).tolist() == [MODIFIED, AT_GOAL, MODIFIED]
+    assert np.asarray(d.status).tolist() == [Status.MODIFIED, Status.AT_GOAL, Status.MODIFIED]
     # at the goal: stand still, braked
     np.testing.assert_array_equal(d.controls[1, ..., :2], 0.0)
     # inside the obstacle (radius 0.5) no rollout gets out within a period
@@ -145,9 +145,9 @@ def test_status_and_feasible_count_from_the_start_the_goal_and_an_obstacle(decis
 def _assess(b, us, s):
     """EKF prediction, reward and collision bound of controls ``us``, as the planner's."""
     bs = belief_lib.rollout(b, us, CONFIG.dt, s.Q, CONFIG.model, s.noise_model)
-    params = jaxnav.planner.reward_params(s, CONFIG.k_sigma)
+    params = jaxnav.scoring.reward_params(s, CONFIG.k_sigma)
     value = jaxnav.reward.reward(bs.mean, bs.cov, params, CONFIG.ellipse)
-    return bs, value, jaxnav.planner.horizon_risk(b, us, bs, s, CONFIG.planner_view)
+    return bs, value, jaxnav.scoring.horizon_risk(b, us, bs, s, CONFIG.planner_view)
 
 
 def test_reported_beliefs_reward_and_risk_are_those_of_the_controls(decisions):
@@ -183,13 +183,13 @@ def test_float32_world_and_fewer_pieces_per_step(table):
 def test_open_world_episodes_mostly_reach_the_goal(batch):
     m = batch.metrics
     # P(at most 5 of 8 | success rate 0.9) = 4 %: a regression, not bad luck, fails this
-    assert int(np.sum(np.asarray(m.outcome) == GOAL)) >= 6
+    assert int(np.sum(np.asarray(m.outcome) == Outcome.GOAL)) >= 6
     assert not np.any(np.asarray(m.collision))
     for i, n in enumerate(np.asarray(m.steps)):
         statuses = np.asarray(batch.statuses[i])
-        assert np.all(statuses[:n] == MODIFIED)
+        assert np.all(statuses[:n] == Status.MODIFIED)
         if m.success[i]:
-            assert statuses[n] == AT_GOAL
+            assert statuses[n] == Status.AT_GOAL
 
 
 def test_vmap_over_keys_equals_single_runs(batch):
@@ -257,7 +257,7 @@ def test_sweep_runs_the_mppi_variant_and_records_it(batch, tmp_path):
     for r in rows:
         for field in sweep.METRIC_COLUMNS:
             value = getattr(batch.metrics, field)[r["seed"]].item()
-            expected = jaxnav.closed_loop.OUTCOME_NAMES[value] if field == "outcome" else value
+            expected = Outcome(value).label if field == "outcome" else value
             assert r[field] == expected
     recorded = json.loads((tmp_path / sweep.MANIFEST).read_text())["variants"]["mppi"]
     assert recorded["controller"] == "mppi" and recorded["rollouts"] == CONFIG.rollouts

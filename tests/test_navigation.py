@@ -13,9 +13,10 @@ from helpers import padded, uniform_world
 
 import jaxnav
 from jaxnav import candidates as cand
-from jaxnav import closed_loop, planner
 from jaxnav import costtogo as ctg
+from jaxnav import planner, scoring
 from jaxnav.planner import PlannerConfig
+from jaxnav.status import Outcome
 
 SMALL = PlannerConfig(num_durations=16)
 
@@ -90,7 +91,7 @@ def test_chance_progress_is_the_table_not_reeds_shepp(detour):
 
 
 def _three_obstacle_world():
-    obstacles, radii = padded([[2.0, 0.5], [1.4, -0.6], [3.0, 1.2]], None, count=8)
+    obstacles, radii = padded([[2.0, 0.5], [1.4, -0.6], [3.0, 1.2]], None)
     return uniform_world(
         obstacles, obstacle_radii=radii, sigma=0.15, vehicle_radius=0.1, goal=(4.0, 0.0, 0.0)
     )
@@ -105,15 +106,15 @@ def test_expected_updates_change_only_the_steps_after_the_first():
         return dataclasses.replace(config, **kw)
 
     bs = jaxnav.belief.rollout(s.belief, d.controls, 1.0, s.Q)
-    with_updates = planner.horizon_risk(s.belief, d.controls, bs, s, config)
-    open_loop = planner.horizon_risk(
+    with_updates = scoring.horizon_risk(s.belief, d.controls, bs, s, config)
+    open_loop = scoring.horizon_risk(
         s.belief, d.controls, bs, s, dataclasses.replace(config, risk_updates=False)
     )
     assert float(with_updates) <= float(open_loop)
     one = d.controls[:1]
     bs1 = jaxnav.belief.rollout(s.belief, one, 1.0, s.Q)
     first = [
-        float(planner.horizon_risk(s.belief, one, bs1, s, replace(horizon=1, risk_updates=flag)))
+        float(scoring.horizon_risk(s.belief, one, bs1, s, replace(horizon=1, risk_updates=flag)))
         for flag in (True, False)
     ]
     assert first[0] == first[1]
@@ -140,7 +141,7 @@ def _scores(risk, progress):
     moving = jnp.zeros((c, 3, 7, 3)).at[:, :, 0, 0].set(1.0).at[:, :, 0, 2].set(1.0)
     zeros = jnp.zeros(c)
     risk, progress = jnp.asarray(risk), jnp.asarray(progress)
-    return planner.Scores(moving, None, zeros, zeros, zeros, zeros, risk, progress)
+    return scoring.Scores(moving, None, zeros, zeros, zeros, zeros, risk, progress)
 
 
 def _candidates(c):
@@ -163,7 +164,6 @@ def test_wait_when_nothing_moving_is_within_budget_but_standing_still_is():
         _candidates(3), ok, jnp.asarray(0.001), SMALL
     )
     assert bool(any_feasible) and int(index) == 1 and not bool(stop) and not bool(wait)
-    assert planner.STATUS_NAMES[planner.WAIT] == "wait"
 
 
 @pytest.mark.parametrize("name", ["wall-detour", "reverse-bay"])
@@ -175,8 +175,8 @@ def test_default_planner_reaches_goals_the_reeds_shepp_optimum_cannot(name):
     keys = jax.random.split(jax.random.key(20261216), 8)
     eps = jaxnav.simulate_many(keys, s, PlannerConfig(), max_steps=40)
     outcome = np.asarray(eps.metrics.outcome)
-    assert np.sum(outcome == closed_loop.GOAL) >= 7
-    assert np.sum(outcome == closed_loop.COLLISION) <= 1
+    assert np.sum(outcome == Outcome.GOAL) >= 7
+    assert np.sum(outcome == Outcome.COLLISION) <= 1
 
 
 def test_the_lattice_family_without_a_table_is_refused():
@@ -189,4 +189,4 @@ def test_scoring_without_the_table_it_needs_is_refused():
     path = jaxnav.reeds_shepp.shortest(s.start, s.goal, 1.0)
     steer, lengths = jnp.pad(path.steer, (0, 1)), jnp.pad(path.lengths, (0, 1))
     with pytest.raises(ValueError, match="needs the cost-to-go table"):
-        planner.score_path(s.belief, steer, lengths, s, SMALL)
+        scoring.score_path(s.belief, steer, lengths, s, SMALL)

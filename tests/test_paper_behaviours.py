@@ -1,4 +1,4 @@
-"""The paper's reported behaviours (PAPER.md section 7), asserted on the shipped layouts.
+"""The paper's reported behaviours (``docs/method.md`` §4), asserted on the shipped layouts.
 
 The paper gives no obstacle coordinates; ``jaxnav/data/paper-*.toml`` are layouts built so
 that the behaviours appear (their ``description`` fields say how). Every claim is checked
@@ -25,9 +25,10 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import analysis, planner, scenarios
+from jaxnav import analysis, planner, scenarios, scoring
 from jaxnav import reward as reward_lib
 from jaxnav.belief import Belief
+from jaxnav.status import Status
 
 CONFIG = planner.PlannerConfig(rule="sequential", num_durations=1024)  # N=3, dt=1
 MAX_STEPS = 30  # the longest measured episode took 11 steps (fig4b)
@@ -79,8 +80,8 @@ def decision_at(ep, k, scenario):
 
 @jax.jit
 def _path_reward(b, steer, lengths, scenario):
-    _, bs = planner.predict(b, steer, lengths, scenario, CONFIG)
-    params = planner.reward_params(scenario, CONFIG.k_sigma)
+    _, bs = scoring.predict(b, steer, lengths, scenario, CONFIG)
+    params = scoring.reward_params(scenario, CONFIG.k_sigma)
     return reward_lib.reward(bs.mean, bs.cov, params, CONFIG.ellipse)
 
 
@@ -92,7 +93,7 @@ def reference_reward(b, decision, scenario) -> float:
 
 @jax.jit
 def _step_rewards(bs, scenario):
-    params = planner.reward_params(scenario, CONFIG.k_sigma)
+    params = scoring.reward_params(scenario, CONFIG.k_sigma)
     return reward_lib.step_rewards(bs.mean, bs.cov, params, CONFIG.ellipse)
 
 
@@ -172,10 +173,10 @@ def test_fig4a_fixed_seed_goes_through_the_narrow_passage(fig4):
 def _fig4b_story(ep, s):
     """The steps of Fig. 4b's story in ``ep``, or the first one that is missing."""
     statuses = np.asarray(ep.statuses)
-    if statuses[0] != planner.REFERENCE:
+    if statuses[0] != Status.REFERENCE:
         return "first decision not the reference"
     for k in range(1, int(ep.metrics.steps)):
-        if statuses[k] != planner.MODIFIED:
+        if statuses[k] != Status.MODIFIED:
             continue
         b = Belief(ep.means[k], ep.covs[k])
         d = decision_at(ep, k, s)
@@ -194,7 +195,7 @@ def test_fig4b_fixed_seed_follows_turns_drives_a_cusp_and_takes_the_wide_passage
     ep = episode(batch, SEED_FIG4B)
     statuses = np.asarray(ep.statuses)
     # 1. follows the planner's path first
-    assert statuses[0] == planner.REFERENCE
+    assert statuses[0] == Status.REFERENCE
     # 2.-3. its predicted ellipses hit obstacles (the optimum's reward < 0) and it turns:
     #       the planner's first left arc (ω = +1) is lengthened
     k = _fig4b_story(ep, s)
@@ -214,7 +215,7 @@ def test_fig4_first_decision_follows_the_planner_at_both_uncertainties():
     for name in ("paper-fig4a", "paper-fig4b"):
         s = scenarios.load(name)
         d = jaxnav.plan(s.belief, s, CONFIG)
-        assert int(d.status) == planner.REFERENCE
+        assert int(d.status) == Status.REFERENCE
         assert int(d.reference.steer[0]) == 1  # L+ S+ L+
         np.testing.assert_allclose(float(d.reference_first_arc), 0.245, atol=1e-3)
 
@@ -224,7 +225,7 @@ def test_fig5_fixed_seed_reaches_the_goal_through_a_neutral_goal_step(fig5):
     ep = episode(batch, SEED_FIG5)
     assert bool(ep.metrics.success) and not bool(ep.metrics.collision)
     n = int(ep.metrics.steps)
-    assert int(ep.statuses[n]) == planner.AT_GOAL
+    assert int(ep.statuses[n]) == Status.AT_GOAL
     found = []
     for k in range(max(0, n - 3), n):
         d = decision_at(ep, k, s)
@@ -243,7 +244,7 @@ def test_fig2_first_decision_lengthens_the_planners_first_left_arc():
     d = jaxnav.plan(s.belief, s, CONFIG)
     assert int(d.reference.steer[0]) == 1  # L+ S+ L+ (π/4, 5.66, π/4)
     assert reference_reward(s.belief, d, s) < 0  # the planner's ellipses hit the obstacles
-    assert int(d.status) == planner.MODIFIED
+    assert int(d.status) == Status.MODIFIED
     assert float(d.first_arc) > float(d.reference_first_arc) + 0.05
     assert float(d.reward) >= 0
     # the decision keeps the rest of the planner's path (only the first arc changes)

@@ -6,13 +6,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import blocked_world, uniform_world
+from helpers import blocked_world, pad, padded, uniform_world
 
 import jaxnav
-from jaxnav import baseline, planner, scenarios
+from jaxnav import baseline, planner, scenarios, scoring
 from jaxnav import candidates as cand
 from jaxnav import reward as reward_lib
 from jaxnav.planner import PlannerConfig
+from jaxnav.status import Status
 
 G = 32
 PAPER = PlannerConfig(rule="paper", num_durations=G)
@@ -21,34 +22,50 @@ RISK = PlannerConfig(num_durations=G, rule="risk")
 NAMES = ("paper-fig4a", "paper-fig4b", "paper-fig5", "paper-fig2")
 
 
-world = uniform_world
+def world(obstacles, **kw):
+    """uniform_world with ``obstacles`` padded to the tests' one obstacle count."""
+    points, radii = padded(obstacles)
+    return uniform_world(points, obstacle_radii=radii, **kw)
+
+
+def load(name):
+    """A shipped scenario, padded to the tests' one obstacle count (the same decisions)."""
+    return pad(scenarios.load(name))
 
 
 def all_scores(s, config):
-    """Every candidate's scores, recomputed outside plan (the brute-force reference)."""
+    """Every candidate of the grid, scored one at a time by the NumPy baseline
+    (:func:`jaxnav.baseline.score_path`, an independent prediction and reward): the
+    brute-force reference. Returns the valid candidates and (reward, distance, length)."""
     step = cand.grid_step(s.omega_max, config.num_durations, config.first_arc_span)
     cs, _ = cand.generate(s.start, s.goal, s.turning_radius, s.v_max, config.num_durations, step)
-    return cs, planner.score(s.belief, cs.path, s, config)
+    valid = np.flatnonzero(np.asarray(cs.valid))
+    steer, lengths = np.asarray(cs.path.steer), np.asarray(cs.path.lengths)
+    rows = [
+        baseline.score_path(s.start, s.start_cov, steer[i], lengths[i], s, config) for i in valid
+    ]
+    return valid, np.array(rows)
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_paper_rule_picks_the_nearest_feasible_candidate(name):
-    s = scenarios.load(name)
+    s = load(name)
     d = planner.plan(s.belief, s, PAPER)
-    cs, sc = all_scores(s, PAPER)
-    feasible = np.asarray(cs.valid & (sc.reward >= 0))
+    _, rows = all_scores(s, PAPER)
+    value, distance = rows[:, 0], rows[:, 1]
+    feasible = value >= 0
     assert int(d.num_feasible) == feasible.sum() > 0
     assert float(d.reward) >= 0
     dist = np.linalg.norm(np.asarray(d.beliefs.mean[-1, :2] - s.goal[:2]))
-    np.testing.assert_allclose(dist, np.asarray(sc.distance)[feasible].min(), rtol=1e-12)
+    np.testing.assert_allclose(dist, distance[feasible].min(), rtol=1e-12)
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_sequential_rule_equals_the_numpy_baseline_on_paper_scenarios(name):
-    s = scenarios.load(name)
+    s = load(name)
     d = planner.plan(s.belief, s, SEQUENTIAL)
     ref = baseline.decide(s.start, s.start_cov, s, SEQUENTIAL)
-    assert ref.feasible == (int(d.status) != planner.NO_FEASIBLE)
+    assert ref.feasible == (int(d.status) != Status.NO_FEASIBLE)
     np.testing.assert_allclose(d.path.lengths[:5], ref.lengths, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(d.first_arc, ref.first_arc, rtol=1e-12)
     assert float(d.reward) == ref.reward
@@ -63,7 +80,7 @@ def test_sequential_rule_equals_the_baseline_on_random_worlds():
         s = world(obstacles, goal=goal, sigma=float(rng.uniform(0.05, 0.25)))
         d = planner.plan(s.belief, s, SEQUENTIAL)
         ref = baseline.decide(s.start, s.start_cov, s, SEQUENTIAL)
-        assert ref.feasible == (int(d.status) != planner.NO_FEASIBLE)
+        assert ref.feasible == (int(d.status) != Status.NO_FEASIBLE)
         if ref.feasible:
             np.testing.assert_allclose(d.first_arc, ref.first_arc, rtol=1e-12)
             assert float(d.reward) == ref.reward
@@ -75,9 +92,11 @@ def test_reference_status_when_the_optimum_is_free():
     s = world(np.zeros((0, 2)))
     d = planner.plan(s.belief, s, PAPER)
     ref = planner.plan(s.belief, s, SEQUENTIAL)
-    assert int(ref.status) == planner.REFERENCE
+    assert int(ref.status) == Status.REFERENCE
     np.testing.assert_allclose(ref.path.lengths[:5], ref.reference.lengths, rtol=1e-12)
-    assert int(d.num_feasible) == int(jnp.sum(d.num_feasible))  # scalar count
+    valid, rows = all_scores(s, PAPER)
+    assert np.all(rows[:, 0] >= 0)  # no obstacles: every candidate is feasible
+    assert d.num_feasible.shape == () and int(d.num_feasible) == len(valid)
     assert float(d.reward) >= 0
 
 
@@ -85,7 +104,7 @@ def test_blocked_world_reports_no_feasible_and_stops():
     s = blocked_world()
     for config in (PAPER, SEQUENTIAL, RISK):
         d = planner.plan(s.belief, s, config)
-        assert int(d.status) == planner.NO_FEASIBLE
+        assert int(d.status) == Status.NO_FEASIBLE
         assert int(d.num_feasible) == 0
         np.testing.assert_array_equal(d.controls[..., :2], 0.0)
         np.testing.assert_allclose(d.controls[..., 2].sum(-1), 1.0)
@@ -97,16 +116,16 @@ def test_fallback_best_returns_the_highest_reward_candidate():
     s = blocked_world()
     config = dataclasses.replace(PAPER, fallback="best")
     d = planner.plan(s.belief, s, config)
-    cs, sc = all_scores(s, config)
-    assert int(d.status) == planner.NO_FEASIBLE
-    assert float(d.reward) == float(jnp.max(jnp.where(cs.valid, sc.reward, -jnp.inf)))
+    _, rows = all_scores(s, config)
+    assert int(d.status) == Status.NO_FEASIBLE
+    assert float(d.reward) == rows[:, 0].max() < 0
     assert np.any(np.asarray(d.controls[..., 0]) != 0)
 
 
 def test_at_goal_stands_still():
     s = world(np.zeros((0, 2)), goal=(0.05, 0.0, 1.0))
     d = planner.plan(s.belief, s, PAPER)
-    assert int(d.status) == planner.AT_GOAL
+    assert int(d.status) == Status.AT_GOAL
     np.testing.assert_array_equal(d.controls[..., :2], 0.0)
 
 
@@ -115,22 +134,22 @@ def test_risk_rule_picks_a_goal_reaching_candidate_away_from_obstacles():
     d = planner.plan(s.belief, s, RISK)
     end = jaxnav.reeds_shepp.integrate(s.start, (d.path.steer, d.path.lengths), 1.0)
     np.testing.assert_allclose(end[:2], s.goal[:2], atol=1e-9)
-    params = planner.reward_params(s, 1.0)
+    params = scoring.reward_params(s, 1.0)
     margin = reward_lib.obstacle_margin(d.beliefs.mean, d.beliefs.cov, params)
     assert float(d.reward) >= 0 and float(margin) > 1
 
 
 def test_decision_reward_is_the_reward_of_its_beliefs():
-    s = scenarios.load("paper-fig4b")
+    s = load("paper-fig4b")
     d = planner.plan(s.belief, s, PAPER)
-    params = planner.reward_params(s, 1.0)
+    params = scoring.reward_params(s, 1.0)
     assert float(reward_lib.reward(d.beliefs.mean, d.beliefs.cov, params)) == float(d.reward)
     us = jaxnav.reeds_shepp.controls((d.path.steer, d.path.lengths), 1.0, 1.0, 1.0, 3)
     np.testing.assert_allclose(us, d.controls, rtol=1e-12, atol=1e-15)
 
 
 def test_second_call_compiles_nothing():
-    s = scenarios.load("paper-fig4a")
+    s = load("paper-fig4a")
     planner.plan(s.belief, s, PAPER)
     before = planner._plan_jit._cache_size()
     moved = jaxnav.Belief(s.start + jnp.array([0.1, 0.0, 0.0]), s.start_cov)
@@ -138,20 +157,44 @@ def test_second_call_compiles_nothing():
     assert planner._plan_jit._cache_size() == before
 
 
+def test_changing_a_number_compiles_nothing_and_the_new_number_is_used():
+    """The traced numbers (k_sigma, risk_weight, span) reuse the program, and its decision
+    is bit for bit that of a program compiled with the numbers as constants."""
+    s = load("paper-fig4b")
+    planner.plan(s.belief, s, RISK)
+    before = planner._plan_jit._cache_size()
+    config = dataclasses.replace(RISK, k_sigma=2.5, risk_weight=4.0, first_arc_span=3.0)
+    d = planner.plan(s.belief, s, config)
+    assert planner._plan_jit._cache_size() == before
+    args = planner._boundary(s.belief, s, config)
+    folded = jax.jit(lambda b, s_, t: planner.plan_core(b, s_, config, t))(*args[:2], args[3])
+    assert not np.array_equal(d.controls, planner.plan(s.belief, s, RISK).controls)
+    for a, b in zip(jax.tree.leaves(d), jax.tree.leaves(folded), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # the static fields are the pytree's structure (a new program), the numbers its leaves
+    structure = jax.tree.structure
+    assert structure(config) == structure(RISK) != structure(dataclasses.replace(RISK, horizon=2))
+
+
 def test_float32_in_float32_out():
-    s = scenarios.load("paper-fig4a").astype(jnp.float32)
+    s = load("paper-fig4a").astype(jnp.float32)
     d = planner.plan(s.belief, s, PAPER)
     assert d.controls.dtype == jnp.float32 and d.beliefs.cov.dtype == jnp.float32
-    d64 = planner.plan(scenarios.load("paper-fig4a").belief, scenarios.load("paper-fig4a"), PAPER)
+    d64 = planner.plan(load("paper-fig4a").belief, load("paper-fig4a"), PAPER)
     assert d64.controls.dtype == jnp.float64
     assert int(d.status) == int(d64.status)
 
 
 def test_vmap_over_beliefs_equals_a_loop():
-    s = scenarios.load("paper-fig4a")
+    s = load("paper-fig4a")
     means = s.start[None, :] + jnp.array([[0.0, 0.0, 0.0], [0.2, -0.1, 0.1], [-0.3, 0.2, -0.2]])
     covs = jnp.broadcast_to(s.start_cov, (3, 3, 3))
-    batched = jax.vmap(lambda m, c: planner.plan_core(jaxnav.Belief(m, c), s, PAPER))(means, covs)
+    _, traced, _, _ = planner._boundary(s.belief, s, PAPER)
+
+    def one_plan(m, c, s_):
+        return planner.plan_core(jaxnav.Belief(m, c), s_, PAPER)
+
+    batched = jax.jit(jax.vmap(one_plan, in_axes=(0, 0, None)))(means, covs, traced)
     for i in range(3):
         one = planner.plan(jaxnav.Belief(means[i], covs[i]), s, PAPER)
         np.testing.assert_allclose(batched.controls[i], one.controls, rtol=1e-9, atol=1e-12)

@@ -676,9 +676,9 @@ def test_compiles_once():
     assert _distance._cache_size() == size
     # each public function: warm up once, then new values of the same types compile nothing
     calls = [
-        (rs.distance, rs._distance),
-        (rs.shortest, rs._shortest),
-        (rs.all_paths, rs._all_paths),
+        (rs.distance, rs.distance_jit),
+        (rs.shortest, rs.shortest_jit),
+        (rs.all_paths, rs.all_paths_jit),
     ]
     for public, jitted in calls:
         public(np.zeros(3), np.ones(3), 1.0)

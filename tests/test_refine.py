@@ -12,44 +12,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import FINITE_DIFF, uniform_world
+from helpers import FINITE_DIFF, pad, uniform_world
 
 from jaxnav import belief as belief_lib
-from jaxnav import planner, refine, scenarios
+from jaxnav import planner, refine, scenarios, scoring
 from jaxnav import reeds_shepp as rs
 from jaxnav import reward as reward_lib
-from jaxnav.planner import PlannerConfig
+from jaxnav.planner import PlannerConfig, RefineConfig
+from jaxnav.status import Status
 
 G = 32
 PAPER = ("paper-fig4a", "paper-fig4b", "paper-fig5")
-M = max(scenarios.load(n).obstacles.shape[0] for n in PAPER)
 BASE = PlannerConfig(rule="paper", num_durations=G)
-REFINE = PlannerConfig(rule="paper", num_durations=G, refine=True)
-WRECK = dataclasses.replace(REFINE, refine_learning_rate=1e3)
-SGD = dataclasses.replace(REFINE, refine_optimizer="sgd")
+REFINE = PlannerConfig(rule="paper", num_durations=G, refine=RefineConfig())
+WRECK = dataclasses.replace(REFINE, refine=RefineConfig(learning_rate=1e3))
+SGD = dataclasses.replace(REFINE, refine=RefineConfig(optimizer="sgd"))
 
-refine_decision = jax.jit(refine.refine_decision, static_argnames="config")
-
-
-def far(k):
-    return np.stack([1e3 + np.arange(k), np.full(k, 1e3)], -1)
-
-
-def pad(s):
-    """Scenario ``s`` with far-away obstacles appended up to M, under one name.
-
-    The name and bounds are static (pytree metadata) in a Scenario: ``plan`` compiles anew
-    for each distinct name, so every world here gets make_scenario's default ones.
-    """
-    k = M - s.obstacles.shape[0]
-    extra = jnp.asarray(far(k), s.obstacles.dtype)
-    return dataclasses.replace(
-        s,
-        obstacles=jnp.concatenate([s.obstacles, extra]),
-        obstacle_radii=jnp.concatenate([s.obstacle_radii, jnp.zeros(k, s.obstacles.dtype)]),
-        name="scenario",
-        bounds=None,
-    )
+refine_decision = jax.jit(refine.refine_decision)
 
 
 def world(obstacles, start=(0.0, 0.0, 0.0), goal=(4.0, 1.5, 0.0), sigma=0.1):
@@ -59,7 +38,7 @@ def world(obstacles, start=(0.0, 0.0, 0.0), goal=(4.0, 1.5, 0.0), sigma=0.1):
 
 def margin(s, d):
     return float(
-        reward_lib.obstacle_margin(d.beliefs.mean, d.beliefs.cov, planner.reward_params(s, 1.0))
+        reward_lib.obstacle_margin(d.beliefs.mean, d.beliefs.cov, scoring.reward_params(s, 1.0))
     )
 
 
@@ -75,11 +54,11 @@ def tolerance(s, path):
 
 def assert_self_consistent(s, d, config):
     """controls, beliefs, reward and first_arc of a decision are those of its path."""
-    us, bs = planner.predict(s.belief, d.path.steer, d.path.lengths, s, config)
+    us, bs = scoring.predict(s.belief, d.path.steer, d.path.lengths, s, config)
     np.testing.assert_array_equal(us, d.controls)
     np.testing.assert_array_equal(bs.mean, d.beliefs.mean)
     np.testing.assert_array_equal(bs.cov, d.beliefs.cov)
-    params = planner.reward_params(s, config.k_sigma)
+    params = scoring.reward_params(s, config.k_sigma)
     assert float(reward_lib.reward(bs.mean, bs.cov, params)) == float(d.reward)
     assert float(d.first_arc) == float(jnp.abs(d.path.lengths[0]) / s.v_max)
 
@@ -138,7 +117,7 @@ def test_refinement_clears_a_grazed_obstacle(grazing):
     assert after > before + 0.5
     assert float(r.reward) >= float(d.reward)
     assert terminal(s, r.path) <= tolerance(s, d.path)
-    assert int(r.status) == planner.MODIFIED
+    assert int(r.status) == Status.MODIFIED
     assert_self_consistent(s, r, REFINE)
 
 
@@ -161,7 +140,7 @@ def test_refinement_never_makes_a_decision_worse():
         assert np.all((signs == 0) | (signs == np.asarray(refine.gears(d.path))))
         if not np.array_equal(r.path.lengths, d.path.lengths):
             changed += 1
-            assert int(r.status) == planner.MODIFIED
+            assert int(r.status) == Status.MODIFIED
         else:
             assert int(r.status) == int(d.status)
     assert changed >= len(worlds) // 2  # the acceptance branch is exercised
@@ -171,9 +150,13 @@ def test_acceptance_rule_rejects_a_wrecked_path(grazing):
     s, d = grazing
     # Adam at learning rate 1e3 moves every duration by ~1e3 s per step: the proposal is
     # far longer (loss up by ~0.01/s), so the rule must keep the original, bit for bit.
+    refine_decision(s.belief, s, d, REFINE)
+    compiled = refine_decision._cache_size()
     kept = refine_decision(s.belief, s, d, WRECK)
     for a, b in zip(jax.tree.leaves(kept), jax.tree.leaves(d), strict=True):
         np.testing.assert_array_equal(a, b)
+    # the learning rate is traced: REFINE's program ran WRECK
+    assert refine_decision._cache_size() == compiled
 
 
 def as32(tree):
@@ -196,7 +179,7 @@ def test_sgd_in_float32_keeps_dtype_and_durations_nonnegative(grazing32):
     for new, old in zip(jax.tree.leaves(r), jax.tree.leaves(d), strict=True):
         assert new.dtype == old.dtype
         assert np.all(np.isfinite(np.asarray(new)))
-    assert int(r.status) == planner.MODIFIED  # SGD refined it
+    assert int(r.status) == Status.MODIFIED  # SGD refined it
     signs = np.sign(np.asarray(r.path.lengths))
     assert np.all((signs == 0) | (signs == np.asarray(refine.gears(d.path))))  # durations >= 0
     print(f"float32 SGD: grazing margin before {margin(s, d):.4f}, after {margin(s, r):.4f}")
@@ -205,7 +188,7 @@ def test_sgd_in_float32_keeps_dtype_and_durations_nonnegative(grazing32):
     assert terminal(s, r.path) <= max(terminal(s, d.path), tolerance(s, d.path))
 
 
-@pytest.mark.parametrize("status", [planner.NO_FEASIBLE, planner.AT_GOAL])
+@pytest.mark.parametrize("status", [Status.NO_FEASIBLE, Status.AT_GOAL])
 def test_no_feasible_and_at_goal_decisions_are_not_refined(grazing32, status):
     s, b, d, _ = grazing32  # the same decision as MODIFIED is refined (test above)
     d = d._replace(status=jnp.asarray(status, jnp.int32))
@@ -216,7 +199,9 @@ def test_no_feasible_and_at_goal_decisions_are_not_refined(grazing32, status):
 
 def test_config_accepts_zero_weights():
     """Zero weights are allowed (bad ones are refused: tests/test_bad_input.py)."""
-    assert PlannerConfig(refine_time_weight=0.0, refine_goal_weight=0.0).refine is False
+    settings = RefineConfig(time_weight=0, goal_weight=0)
+    assert (settings.time_weight, settings.goal_weight) == (0.0, 0.0)
+    assert PlannerConfig().refine is None
 
 
 def test_gears_fill_zero_segments_without_cusps():

@@ -14,6 +14,7 @@ import pytest
 
 import jaxnav
 from jaxnav import closed_loop, sweep
+from jaxnav.status import Outcome
 
 # One tiny planner and grid for the whole file: every test reuses the same compilation.
 TINY = {"tiny": jaxnav.PlannerConfig(rule="sequential", num_durations=8)}
@@ -46,7 +47,7 @@ def test_rows_are_the_closed_loop_metrics_of_each_seed(reference):
         for field in closed_loop.Metrics._fields:
             value = np.asarray(getattr(eps.metrics, field))[i].item()
             if field == "outcome":
-                value = closed_loop.OUTCOME_NAMES[value]
+                value = Outcome(value).label
             assert row[field] == value, field
 
 
@@ -60,7 +61,7 @@ def test_rows_round_trip_exactly_through_the_file(reference):
 
 def test_rerun_runs_nothing_and_changes_nothing(reference, monkeypatch):
     out, rows, data = reference
-    monkeypatch.setattr(sweep, "run_chunk", lambda *a: pytest.fail("recomputed a chunk"))
+    monkeypatch.setattr(sweep._runner, "run_chunk", lambda *a: pytest.fail("recomputed a chunk"))
     assert run_tiny(out) == rows
     assert (out / sweep.EPISODES).read_bytes() == data
 
@@ -104,11 +105,11 @@ def test_sigkill_mid_sweep_then_resume_gives_the_same_rows(reference, tmp_path):
         jax.config.update("jax_enable_x64", True)
         import jaxnav
         from jaxnav import sweep
-        append = sweep._append
+        append = sweep._runner.append_lines
         def slow(path, lines):  # room to be killed between chunks
             append(path, lines)
             time.sleep(0.5)
-        sweep._append = slow
+        sweep._runner.append_lines = slow
         sweep.run({str(tmp_path)!r}, {SCENARIOS!r},
                   {{"tiny": jaxnav.PlannerConfig(rule="sequential", num_durations=8)}},
                   **{GRID!r})

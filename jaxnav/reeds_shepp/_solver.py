@@ -1,0 +1,143 @@
+"""The public solver: every word (:func:`all_paths`), the shortest path (:func:`shortest`) and
+its length (:func:`distance`), each a validating wrapper around one jitted function."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from jaxnav.reeds_shepp._checks import check_pose, check_positive, check_scale
+from jaxnav.reeds_shepp._derivatives import distance_core, shortest_core
+from jaxnav.reeds_shepp._formulas import ROW_WORD, word_paths
+from jaxnav.reeds_shepp._numerics import float_dtype
+from jaxnav.reeds_shepp._words import NUM_WORDS, WORD_STEER, Path
+
+# --------------------------------------------------------------------------------------
+# Jitted entry points (the public wrappers below validate, then call these)
+# --------------------------------------------------------------------------------------
+
+
+def _as_float(start, goal, turning_radius):
+    dtype = float_dtype(start, goal)
+    return (
+        jnp.asarray(start, dtype),
+        jnp.asarray(goal, dtype),
+        jnp.asarray(turning_radius, dtype),
+    )
+
+
+def _check_problem(start, goal, turning_radius) -> None:
+    """The public solvers' arguments: two poses, a radius > 0, a goal the formulas reach."""
+    check_pose("start", start)
+    check_pose("goal", goal)
+    check_positive("turning_radius", turning_radius)
+    check_scale(start, goal, turning_radius)
+
+
+@jax.jit
+def all_paths_jit(start, goal, turning_radius):
+    lengths, totals = word_paths(start, goal, turning_radius)
+    steer = jnp.asarray(WORD_STEER)
+    return Path(steer, lengths, jnp.arange(NUM_WORDS, dtype=jnp.int32)), totals
+
+
+@jax.jit
+def shortest_jit(start, goal, turning_radius):
+    lengths, k = shortest_core(*_as_float(start, goal, turning_radius))
+    w = jnp.asarray(ROW_WORD, jnp.int32)[k]
+    return Path(jnp.asarray(WORD_STEER)[w], lengths, w)
+
+
+@jax.jit
+def distance_jit(start, goal, turning_radius):
+    return distance_core(*_as_float(start, goal, turning_radius))
+
+
+# --------------------------------------------------------------------------------------
+# Public API: words
+# --------------------------------------------------------------------------------------
+
+
+def all_paths(
+    start: Float[ArrayLike, " 3"],
+    goal: Float[ArrayLike, " 3"],
+    turning_radius: Float[ArrayLike, ""],
+) -> tuple[Path, Float[Array, " 48"]]:
+    """Every Reeds-Shepp word from ``start`` to ``goal``.
+
+    Each word's shortest solution is returned (a ``C|C|C`` word has two, the shorter is
+    kept). For a feasible word ``w``, integrating ``Path(steer[w], lengths[w])`` from
+    ``start`` reaches ``goal`` and ``totals[w] = Σ_i |lengths[w, i]|``. Infeasible words have
+    ``lengths[w] = 0`` and ``totals[w] = +inf``. ``L+S+L+`` is always feasible.
+
+    Args:
+        start: start pose (x, y, yaw), world units / radians.
+        goal: goal pose (x, y, yaw).
+        turning_radius: minimum turning radius r > 0, world units.
+
+    Returns:
+        ``(paths, totals)``: ``paths.steer`` int32 (48, 5), ``paths.lengths`` (48, 5) signed
+        world units, ``paths.word`` = ``arange(48)``, and ``totals`` (48,) path lengths.
+
+    >>> import jax.numpy as jnp
+    >>> from jaxnav.reeds_shepp import WORDS
+    >>> paths, totals = all_paths(jnp.zeros(3), jnp.array([2.0, 0.0, 0.0]), 1.0)
+    >>> [(WORDS[w], round(float(totals[w]), 4)) for w in range(2)]
+    [('L+S+L+', 2.0), ('L-S-L-', 8.2832)]
+    """
+    _check_problem(start, goal, turning_radius)
+    return all_paths_jit(start, goal, turning_radius)
+
+
+def shortest(
+    start: Float[ArrayLike, " 3"],
+    goal: Float[ArrayLike, " 3"],
+    turning_radius: Float[ArrayLike, ""],
+) -> Path:
+    """The shortest Reeds-Shepp path from ``start`` to ``goal``.
+
+    Args:
+        start: start pose (x, y, yaw), world units / radians.
+        goal: goal pose (x, y, yaw).
+        turning_radius: minimum turning radius r > 0, world units.
+
+    Returns:
+        :class:`Path` with ``steer`` int32 (5,), signed ``lengths`` (5,) in world units and
+        ``word``, the index into :data:`WORDS` (on ties, the first in evaluation order:
+        the words in order, then the second solutions of the ``C|C|C`` words).
+
+    >>> import jax.numpy as jnp
+    >>> from jaxnav.reeds_shepp import WORDS
+    >>> p = shortest(jnp.zeros(3), jnp.array([-1.0, 0.0, 0.0]), 1.0)
+    >>> WORDS[int(p.word)], [round(float(a), 4) + 0.0 for a in p.lengths]
+    ('L-S-L-', [0.0, -1.0, 0.0, 0.0, 0.0])
+    """
+    _check_problem(start, goal, turning_radius)
+    return shortest_jit(start, goal, turning_radius)
+
+
+def distance(
+    start: Float[ArrayLike, " 3"],
+    goal: Float[ArrayLike, " 3"],
+    turning_radius: Float[ArrayLike, ""],
+) -> Float[Array, ""]:
+    """Length of the shortest Reeds-Shepp path, in world units.
+
+    Symmetric, invariant under rigid motions of both poses, and scales as
+    ``distance(a, b, r) = r · distance(a / r, b / r, 1)`` (positions divided).
+
+    Args:
+        start: start pose (x, y, yaw), world units / radians.
+        goal: goal pose (x, y, yaw).
+        turning_radius: minimum turning radius r > 0, world units.
+
+    Returns:
+        Scalar, dtype of the poses.
+
+    >>> import jax.numpy as jnp
+    >>> round(float(distance(jnp.zeros(3), jnp.array([0.0, 2.0, jnp.pi]), 1.0)), 6)  # L+ π
+    3.141593
+    """
+    _check_problem(start, goal, turning_radius)
+    return distance_jit(start, goal, turning_radius)

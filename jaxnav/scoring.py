@@ -1,0 +1,194 @@
+"""Scoring of candidate paths: controls, predicted beliefs, reward (13), collision bound, progress.
+
+Written for ONE path (:func:`score_path`) and vmapped over the candidates (:func:`score`);
+:mod:`jaxnav.planner` selects among the :class:`Scores` and reports a :class:`Decision`,
+:mod:`jaxnav.refine` improves one.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from jaxnav import belief as belief_lib
+from jaxnav import costtogo as ctg
+from jaxnav import reeds_shepp as rs
+from jaxnav import reward as reward_lib
+from jaxnav import risk as risk_lib
+from jaxnav.belief import Belief
+from jaxnav.config import PlannerConfig, lattice_progress
+from jaxnav.scenarios import Scenario
+
+__all__ = [
+    "Decision",
+    "Scores",
+    "horizon_risk",
+    "predict",
+    "progress",
+    "reward_params",
+    "score",
+    "score_path",
+]
+
+
+class Decision(NamedTuple):
+    """The outcome of one :func:`jaxnav.plan` call (all arrays; batch with vmap).
+
+    Attributes:
+        controls: (N, P, 3) pieces (v, ω, fraction of dt) for the whole horizon; execute
+            ``controls[0]`` now (P = 7: the 6 path segments and an idle piece).
+        path: the selected path (steer (6,), signed lengths (6,), word of its RS part).
+        family: candidate family index (:data:`jaxnav.candidates.FAMILIES`).
+        first_arc: the selected first-arc duration, seconds.
+        reward: reward (13) of the returned controls.
+        beliefs: the N predicted beliefs of the returned controls.
+        num_feasible: number of feasible candidates (reward ≥ 0; rule "chance": moving,
+            risk ≤ budget).
+        status: a :class:`jaxnav.status.Status` code.
+        reference: the Reeds-Shepp optimum from the mean (the paper's planner path).
+        reference_first_arc: its first-arc duration, seconds.
+        risk: the collision bound (:func:`jaxnav.risk.collision_bound`) of the returned
+            controls over the horizon, whatever the rule.
+    """
+
+    controls: Float[Array, "N P 3"]
+    path: rs.Path
+    family: Int[Array, ""]
+    first_arc: Float[Array, ""]
+    reward: Float[Array, ""]
+    beliefs: Belief
+    num_feasible: Int[Array, ""]
+    status: Int[Array, ""]
+    reference: rs.Path
+    reference_first_arc: Float[Array, ""]
+    risk: Float[Array, ""]
+
+
+def reward_params(scenario: Scenario, k_sigma) -> reward_lib.RewardParams:
+    """The reward parameters of a scenario (traceable; the scenario is already validated)."""
+    return reward_lib.RewardParams(
+        goal=scenario.goal[:2],
+        goal_eps=scenario.goal_eps,
+        obstacles=scenario.obstacles,
+        obstacle_radii=scenario.obstacle_radii,
+        vehicle_radius=scenario.vehicle_radius,
+        k_sigma=jnp.asarray(k_sigma, scenario.goal.dtype),
+    )
+
+
+class Scores(NamedTuple):
+    """Per-candidate predictions and scores (C leading axis).
+
+    ``distance``: predicted mean after N steps to the goal position; ``length``: the path's
+    length; ``margin``: :func:`jaxnav.reward.obstacle_margin`; ``risk``: the collision bound
+    over the horizon (0 where not computed); ``progress``: the time driven within the
+    horizon plus the cost-to-go from the horizon's end (:func:`progress`), seconds.
+    """
+
+    controls: Float[Array, "C N P 3"]
+    beliefs: Belief
+    reward: Float[Array, " C"]
+    distance: Float[Array, " C"]
+    length: Float[Array, " C"]
+    margin: Float[Array, " C"]
+    risk: Float[Array, " C"]
+    progress: Float[Array, " C"]
+
+
+def _controls(steer, lengths, scenario: Scenario, config: PlannerConfig):
+    """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` over the horizon."""
+    r = scenario.turning_radius
+    return rs.controls((steer, lengths), r, scenario.v_max, config.dt, config.horizon)
+
+
+def predict(b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig):
+    """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` and its N predicted beliefs."""
+    us = _controls(steer, lengths, scenario, config)
+    return us, belief_lib.rollout(b, us, config.dt, scenario.Q, config.model, scenario.noise_model)
+
+
+def horizon_risk(
+    b: Belief, us, bs: Belief, scenario: Scenario, config: PlannerConfig, updated=None
+):
+    """The collision bound of controls ``us`` with predicted beliefs ``bs`` from ``b``.
+
+    Under ``config.risk_updates`` the beliefs are those with the expected updates instead
+    (same means, the posterior covariances): ``updated`` when given, else computed here.
+    """
+    if config.risk_updates:
+        bs = updated
+        if bs is None:
+            bs = belief_lib.rollout(
+                b, us, config.dt, scenario.Q, config.model, scenario.noise_model, R=scenario.R
+            )
+    return risk_lib.collision_bound(
+        b, us, config.dt, scenario, config.model, config.risk_substeps, beliefs=bs
+    )
+
+
+def progress(length, bs: Belief, scenario: Scenario, config: PlannerConfig, table=None):
+    """Time driven within the horizon plus the cost-to-go from its end, seconds.
+
+    The cost-to-go is ``table``'s (:func:`jaxnav.costtogo.lookup`) for rule ``"chance"``
+    with ``cost_to_go="lattice"``, else the Reeds-Shepp time to the goal pose.
+    """
+    horizon_time = config.horizon * config.dt
+    driven = jnp.minimum(length / scenario.v_max, horizon_time)
+    if lattice_progress(config):
+        if table is None:
+            raise ValueError(
+                'cost_to_go="lattice" needs the cost-to-go table (jaxnav.planner.resolve_table)'
+            )
+        return driven + ctg.lookup(table, bs.mean[-1])
+    rest = rs.distance(bs.mean[-1], scenario.goal, scenario.turning_radius)
+    return driven + rest / scenario.v_max
+
+
+def score_path(
+    b: Belief,
+    steer,
+    lengths,
+    scenario: Scenario,
+    config: PlannerConfig,
+    with_risk: bool = True,
+    table: ctg.CostToGo | None = None,
+) -> Scores:
+    """:class:`Scores` of ONE path (no candidate axis); :func:`score` vmaps it.
+
+    ``with_risk=False`` (static) leaves ``risk`` and ``progress`` at 0 (the reward rules
+    select without them); ``table`` is the cost-to-go of ``progress`` (``cost_to_go="lattice"``).
+    """
+    params = reward_params(scenario, config.k_sigma)
+    if with_risk and config.risk_updates:  # one scan for both covariances
+        us = _controls(steer, lengths, scenario, config)
+        args = (config.dt, scenario.Q, config.model, scenario.noise_model, scenario.R)
+        bs, updated = belief_lib.rollout_pair(b, us, *args)
+    else:
+        (us, bs), updated = predict(b, steer, lengths, scenario, config), None
+    value = reward_lib.reward(bs.mean, bs.cov, params, config.ellipse)
+    margin = reward_lib.obstacle_margin(bs.mean, bs.cov, params, config.ellipse)
+    dist = jnp.linalg.norm(bs.mean[-1, :2] - scenario.goal[:2])
+    length = jnp.sum(jnp.abs(lengths))
+    if with_risk:
+        risk = horizon_risk(b, us, bs, scenario, config, updated)
+        prog = progress(length, bs, scenario, config, table)
+    else:
+        risk = prog = jnp.zeros((), value.dtype)
+    return Scores(us, bs, value, dist, length, margin, risk, prog)
+
+
+def score(
+    b: Belief,
+    paths: rs.Path,
+    scenario: Scenario,
+    config: PlannerConfig,
+    with_risk: bool = True,
+    table: ctg.CostToGo | None = None,
+) -> Scores:
+    """Controls, predicted beliefs, reward and selection keys of every path in ``paths``."""
+    return jax.vmap(lambda s, ell: score_path(b, s, ell, scenario, config, with_risk, table))(
+        paths.steer, paths.lengths
+    )

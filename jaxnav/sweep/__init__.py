@@ -1,0 +1,97 @@
+r"""Uncertainty sweeps: closed-loop episodes over a grid, written durably as they finish.
+
+Presets and the grid (:mod:`._presets`), the folder's durable storage format
+(:mod:`._store`), the resumable runner (:mod:`._runner`) and the summary statistics with
+Wilson 95 % intervals (:mod:`._stats`); every public name is re-exported here.
+
+>>> import tempfile, jaxnav
+>>> out = tempfile.mkdtemp()
+>>> rows = run(out, ["paper-fig5"], {"tiny": jaxnav.PlannerConfig(rule="sequential",
+...     num_durations=8)}, sigmas=[0.1], seeds=2, chunk=2, max_steps=8, progress=False)
+>>> [(r["sigma"], r["seed"]) for r in rows]
+[(0.1, 0), (0.1, 1)]
+"""
+
+from jaxnav.sweep._presets import (
+    DEFAULT_SCENARIOS,
+    DEFAULT_SIGMAS,
+    DEFAULT_VARIANTS,
+    VARIANTS,
+    check_sigmas,
+    resolve_scenarios,
+    resolve_variants,
+)
+from jaxnav.sweep._runner import (
+    chunk_keys,
+    episode_rows,
+    run,
+    run_chunk,
+    sample_paths,
+)
+from jaxnav.sweep._stats import (
+    SUMMARY_COLUMNS,
+    Z95,
+    mean_interval,
+    summarize,
+    summary_csv,
+    summary_text,
+    wilson_interval,
+    write_summary,
+)
+from jaxnav.sweep._store import (
+    COLUMNS,
+    EPISODES,
+    FORMAT,
+    KEY_COLUMNS,
+    MANIFEST,
+    METRIC_COLUMNS,
+    SUMMARY_CSV,
+    SUMMARY_TXT,
+    atomic_write,
+    format_row,
+    manifest,
+    merge_manifest,
+    open_folder,
+    parse_row,
+    read_rows,
+    row_key,
+)
+
+__all__ = [
+    "COLUMNS",
+    "DEFAULT_SCENARIOS",
+    "DEFAULT_SIGMAS",
+    "DEFAULT_VARIANTS",
+    "EPISODES",
+    "FORMAT",
+    "KEY_COLUMNS",
+    "MANIFEST",
+    "METRIC_COLUMNS",
+    "SUMMARY_COLUMNS",
+    "SUMMARY_CSV",
+    "SUMMARY_TXT",
+    "VARIANTS",
+    "Z95",
+    "atomic_write",
+    "check_sigmas",
+    "chunk_keys",
+    "episode_rows",
+    "format_row",
+    "manifest",
+    "mean_interval",
+    "merge_manifest",
+    "open_folder",
+    "parse_row",
+    "read_rows",
+    "resolve_scenarios",
+    "resolve_variants",
+    "row_key",
+    "run",
+    "run_chunk",
+    "sample_paths",
+    "summarize",
+    "summary_csv",
+    "summary_text",
+    "wilson_interval",
+    "write_summary",
+]

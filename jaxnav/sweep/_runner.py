@@ -1,0 +1,179 @@
+"""Running a sweep: chunks of seeds through :func:`jaxnav.simulate_many`, resumable.
+
+The grid is scenarios × planner variants (a :class:`jaxnav.PlannerConfig`, or an
+:class:`jaxnav.mppi.MPPIConfig` for the sampling baseline) × uncertainty levels σ × Monte
+Carlo seeds. At
+level σ the scenario's initial, actuator and sensor standard deviations are all σ
+(:meth:`jaxnav.Scenario.with_uncertainty`, the paper's sweep). Episode ``seed`` runs with
+``jax.random.key(seed)`` in every cell, so cells share their random numbers (paired
+comparisons across σ and variants).
+
+Episodes run in chunks of ``chunk`` consecutive seeds (one :func:`jaxnav.simulate_many`
+call, always a full chunk, so every row is computed by the same program whatever was
+done before). A finished chunk's rows are appended in one write and flushed to disk; a
+re-run reads the rows present and runs only the missing ones. A kill (even SIGKILL) loses
+at most the chunks in flight: a torn last line is cut off, never read as a row, and a
+resumed sweep ends with the same rows, in the same order, as an uninterrupted one. A file
+that is not a sweep of this kind, or is corrupt, is refused and left untouched.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav import closed_loop
+from jaxnav.closed_loop import Episode
+from jaxnav.mppi import MPPIConfig
+from jaxnav.planner import PlannerConfig
+from jaxnav.scenarios import Scenario
+from jaxnav.status import Outcome
+from jaxnav.sweep._presets import (
+    DEFAULT_SCENARIOS,
+    DEFAULT_SIGMAS,
+    DEFAULT_VARIANTS,
+    check_count,
+    check_sigmas,
+    resolve_scenarios,
+    resolve_variants,
+)
+from jaxnav.sweep._store import (
+    EPISODES,
+    METRIC_COLUMNS,
+    append_lines,
+    format_row,
+    manifest,
+    open_folder,
+    row_key,
+)
+
+# ---------------------------------------------------------------------------------------
+# running
+
+
+def chunk_keys(index: int, chunk: int):
+    """PRNG keys of chunk ``index``: ``jax.random.key(seed)`` for its ``chunk`` seeds."""
+    seeds = jnp.arange(index * chunk, (index + 1) * chunk)
+    return jax.vmap(jax.random.key)(seeds)
+
+
+def run_chunk(
+    scenario: Scenario,
+    config: PlannerConfig | MPPIConfig,
+    sigma: float,
+    index: int,
+    chunk: int,
+    max_steps,
+) -> Episode:
+    """The episodes of chunk ``index`` at level σ (a full chunk, leading axis = seeds)."""
+    s = scenario.with_uncertainty(sigma)
+    return closed_loop.simulate_many(chunk_keys(index, chunk), s, config, max_steps=max_steps)
+
+
+def sample_paths(
+    scenario: Scenario,
+    config: PlannerConfig | MPPIConfig,
+    sigmas,
+    count: int,
+    chunk: int,
+    max_steps: int,
+) -> dict[float, Episode]:
+    """The first ``count`` episodes (seeds 0 ..) at every σ, as the sweep computed them.
+
+    They are recomputed chunk by chunk with the sweep's own program, so they are the
+    episodes behind the rows of ``episodes.csv`` (for drawing their paths).
+    """
+    check_count("count", count, 1)
+    out = {}
+    for sigma in check_sigmas(sigmas):
+        batches = [
+            run_chunk(scenario, config, sigma, index, chunk, max_steps)
+            for index in range(math.ceil(count / chunk))
+        ]
+        out[sigma] = jax.tree.map(lambda *a: jnp.concatenate(a)[:count], *batches)
+    return out
+
+
+def episode_rows(scenario: str, variant: str, sigma: float, first_seed: int, metrics) -> list:
+    """Rows of a batch of :class:`Metrics` (leading axis = seeds from ``first_seed``)."""
+    m = jax.device_get(metrics)
+    rows = []
+    for i in range(np.shape(m.outcome)[0]):
+        row = {"scenario": scenario, "variant": variant, "sigma": sigma, "seed": first_seed + i}
+        for field in METRIC_COLUMNS:
+            value = getattr(m, field)[i]
+            row[field] = value.item()
+        row["outcome"] = Outcome(row["outcome"]).label
+        rows.append(row)
+    return rows
+
+
+def run(
+    out: str | os.PathLike,
+    scenario_items: Iterable[str | Scenario] = DEFAULT_SCENARIOS,
+    variant_items: Iterable[str] | Mapping[str, PlannerConfig | MPPIConfig] = DEFAULT_VARIANTS,
+    *,
+    sigmas: Iterable[float] = DEFAULT_SIGMAS,
+    seeds: int = 20,
+    chunk: int = 10,
+    max_steps: int = closed_loop.DEFAULT_MAX_STEPS,
+    progress: bool = True,
+) -> list[dict]:
+    """Run (or resume) a sweep into folder ``out``; the rows of this grid, in grid order.
+
+    Args:
+        out: output folder (created; an existing sweep folder is resumed).
+        scenario_items: built-in names, TOML paths or :class:`Scenario` objects.
+        variant_items: names from :data:`VARIANTS` or a mapping name -> PlannerConfig or
+            MPPIConfig.
+        sigmas: uncertainty levels (all standard deviations of the scenario).
+        seeds: Monte Carlo episodes per cell (seeds 0 .. seeds-1).
+        chunk: episodes per batched call and per durable write.
+        max_steps: step limit of every episode.
+        progress: show a progress bar (tqdm, on stderr).
+
+    Returns:
+        The rows (dicts over :data:`COLUMNS`) of every grid point of this call, ordered by
+        scenario, variant, σ, seed. Rows of other grid points in the folder are kept.
+
+    Raises:
+        ValueError: bad arguments, or a folder holding something else (left untouched).
+    """
+    from tqdm.auto import tqdm
+
+    scenario_map = resolve_scenarios(scenario_items)
+    variant_map = resolve_variants(variant_items)
+    levels = check_sigmas(sigmas)
+    check_count("seeds", seeds, 1)
+    check_count("chunk", chunk, 1)
+    check_count("max_steps", max_steps, 1)
+    out = Path(out)
+    wanted = manifest(scenario_map, variant_map, chunk, max_steps)
+    rows = open_folder(out, wanted)
+    done = {row_key(r): r for r in rows}
+    cells = [(s, v, sigma) for s in scenario_map for v in variant_map for sigma in levels]
+    missing = sum((s, v, sigma, k) not in done for s, v, sigma in cells for k in range(seeds))
+    bar = tqdm(total=missing, unit="episode", disable=not progress, desc="sweep")
+    for s, v, sigma in cells:
+        for index in range(math.ceil(seeds / chunk)):
+            wanted_seeds = range(index * chunk, min((index + 1) * chunk, seeds))
+            if all((s, v, sigma, k) in done for k in wanted_seeds):
+                continue
+            bar.set_postfix_str(f"{s} {v} σ={sigma:g}")
+            episodes = run_chunk(scenario_map[s], variant_map[v], sigma, index, chunk, max_steps)
+            new = [
+                r
+                for r in episode_rows(s, v, sigma, index * chunk, episodes.metrics)
+                if r["seed"] in wanted_seeds and row_key(r) not in done
+            ]
+            append_lines(out / EPISODES, [format_row(r) for r in new])
+            done.update((row_key(r), r) for r in new)
+            bar.update(len(new))
+    bar.close()
+    return [done[(s, v, sigma, k)] for s, v, sigma in cells for k in range(seeds)]
