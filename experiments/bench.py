@@ -488,6 +488,72 @@ def bench_reeds_shepp(batch: int = 100_000, ompl_pairs: int = 20_000, repeats: i
 SECTIONS["reeds_shepp"] = bench_reeds_shepp
 
 
+# ---------------------------------------------------------------------------------------
+# sweep: the same grid in this process and on a local Dask cluster of two workers
+
+
+def bench_sweep(seeds: int = 100, chunk: int = 10, max_steps: int = 30, tasks: int = 200) -> None:
+    """Wall time and episodes/s of one sweep grid (float32, the paper's Algorithm 1 on
+    paper-fig4a and paper-fig5 at σ 0.1 and 0.2) in this process and on
+    ``jaxnav.sweep.local_cluster(2)``, with the CPU seconds this process spent.
+
+    Each runs twice into fresh folders: "first" traces and compiles (the workers find the
+    XLA programs that this process put in the persistent cache just before, so theirs is
+    the cost of a cache hit), "again" runs compiled programs. The rows must be
+    byte-identical. Then the overhead of a task on the cluster: ``tasks`` empty tasks, and
+    one task's round trip."""
+    import tempfile
+    from pathlib import Path
+
+    import distributed
+
+    from jaxnav import sweep
+
+    grid = dict(sigmas=[0.1, 0.2], seeds=seeds, chunk=chunk, max_steps=max_steps)
+    episodes = 2 * 2 * seeds
+    folder = Path(tempfile.mkdtemp(prefix="jaxnav-bench-sweep-"))
+
+    def timed(name, executor=None):
+        t0, cpu0 = time.perf_counter(), time.process_time()
+        scenarios = ["paper-fig4a", "paper-fig5"]
+        sweep.run(
+            folder / name, scenarios, ["algorithm1"], **grid, progress=False, executor=executor
+        )
+        return time.perf_counter() - t0, time.process_time() - cpu0
+
+    with (
+        jax.enable_x64(False),
+        sweep.local_cluster(2) as cluster,
+        distributed.Client(cluster) as client,
+        client.get_executor(pure=False) as executor,
+    ):
+        here = {"first": timed("here-first"), "again": timed("here-again")}
+        there = {"first": timed("dask-first", executor), "again": timed("dask-again", executor)}
+        t0 = time.perf_counter()
+        for future in [executor.submit(int) for _ in range(tasks)]:
+            future.result()
+        per_task = (time.perf_counter() - t0) / tasks
+        round_trip = median_seconds(lambda: executor.submit(int).result(), repeats=21)
+    data = {p.name: (p / sweep.EPISODES).read_bytes() for p in folder.iterdir()}
+    assert len(set(data.values())) == 1, "the rows differ between runs"
+    print(f"grid: {episodes} episodes (Algorithm 1, 1,024 candidates, float32), chunks of {chunk}")
+    for when in ("first", "again"):
+        (t_here, cpu_here), (t_there, _) = here[when], there[when]
+        print(
+            f"{when:>5}: in-process {t_here:.1f} s ({episodes / t_here:.1f} episodes/s, "
+            f"{cpu_here / t_here:.2f} cores busy), 2 Dask workers {t_there:.1f} s "
+            f"({episodes / t_there:.1f} episodes/s): {t_here / t_there:.2f}x"
+        )
+    print(
+        f"overhead per task on the cluster: {per_task * 1e3:.2f} ms over {tasks} empty tasks, "
+        f"{round_trip * 1e3:.2f} ms for one round trip; rows byte-identical: yes"
+    )
+    print("expectation: ≤ 2x from two cores, less the cores XLA already keeps busy in-process")
+
+
+SECTIONS["sweep"] = bench_sweep
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sections", nargs="*", help=f"any of {sorted(SECTIONS)}; default: all")

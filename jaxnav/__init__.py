@@ -8,9 +8,14 @@ variants) -> :mod:`~jaxnav.belief` (EKF prediction, over :mod:`~jaxnav.dynamics`
 sampling baseline :mod:`~jaxnav.mppi`; then the loop, :mod:`~jaxnav.closed_loop`, and
 experiments over it, :mod:`~jaxnav.sweep`. Figures live in :mod:`jaxnav.plotting` and the
 command line in :mod:`jaxnav.cli` (neither imported here).
+
+Importing jaxnav turns on a persistent compilation cache in the user's cache directory
+(``~/.cache/jaxnav/xla``) unless JAX has one configured; ``JAXNAV_CACHE_DIR`` moves it, and
+``JAXNAV_CACHE_DIR=off`` leaves it off (:mod:`jaxnav._cache`).
 """
 
 from jaxnav import (
+    _cache,  # noqa: F401  (first: it turns the cache on before anything compiles)
     baseline,
     belief,
     candidates,

@@ -2,7 +2,8 @@
 
     jaxnav demo [--out DIR]                     the paper's Fig. 4 scenarios, one figure
     jaxnav run SCENARIO [--sigma S] [--seed K]  one episode: figure (and GIF), metrics
-    jaxnav sweep [--out DIR] [...]              an uncertainty sweep (resumable)
+    jaxnav sweep [--out DIR] [...]              an uncertainty sweep (resumable; --workers N
+                                                or --scheduler ADDRESS run it on Dask)
     jaxnav bench [SECTION ...]                  experiments/bench.py (source checkouts)
 
 ``jaxnav COMMAND --help`` explains every option. Bad options and bad inputs (a missing or
@@ -13,6 +14,7 @@ and exit status 2; nothing is overwritten.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import io
 import math
 import runpy
@@ -197,16 +199,21 @@ def sweep_command(args) -> None:
     """Run or resume a sweep, print and save its summary, draw its plots."""
     scenario_map = sweep.resolve_scenarios(args.scenarios)
     variant_map = sweep.resolve_variants(args.variants)
-    rows = sweep.run(
-        args.out,
-        scenario_map.values(),
-        variant_map,
-        sigmas=args.sigmas,
-        seeds=args.seeds,
-        chunk=args.chunk,
-        max_steps=args.max_steps,
-        progress=not args.quiet,
-    )
+    with contextlib.ExitStack() as stack:
+        executor = None
+        if args.workers is not None or args.scheduler is not None:
+            executor = stack.enter_context(sweep.dask_executor(args.workers, args.scheduler))
+        rows = sweep.run(
+            args.out,
+            scenario_map.values(),
+            variant_map,
+            sigmas=args.sigmas,
+            seeds=args.seeds,
+            chunk=args.chunk,
+            max_steps=args.max_steps,
+            progress=not args.quiet,
+            executor=executor,
+        )
     table = sweep.write_summary(args.out, rows)
     print(sweep.summary_text(table), end="")
     print(f"wrote {args.out / sweep.EPISODES} ({len(rows)} episodes of this grid)")
@@ -313,6 +320,18 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-steps", type=_count(1), default=MAX_STEPS, help=f"step limit ({MAX_STEPS})"
     )
+    engine = p.add_mutually_exclusive_group()
+    engine.add_argument(
+        "--workers",
+        type=_count(1),
+        metavar="N",
+        help="run the chunks on a local Dask cluster of N worker processes (dask extra)",
+    )
+    engine.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the chunks on the running Dask scheduler at ADDRESS (tcp://HOST:PORT)",
+    )
     p.add_argument("--paths", type=_count(0), default=3, help="seeds per σ in paths.png (3)")
     p.add_argument("--no-plots", action="store_true", help="write no plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -349,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use("Agg")
     try:
         args.handler(args)
-    except (ValueError, OSError) as e:
+    except (ValueError, OSError, ImportError) as e:
         print(f"jaxnav: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

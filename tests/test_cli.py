@@ -51,6 +51,8 @@ def one_error_line(capsys) -> str:
         (["run", "paper-fig4a", "--variant", "fast"], "unknown variant 'fast'"),
         (["sweep", "--seeds", "0"], "--seeds: must be >= 1, got 0"),
         (["sweep", "--sigmas"], "expected at least one argument"),
+        (["sweep", "--workers", "0"], "--workers: must be >= 1, got 0"),
+        (["sweep", "--workers", "2", "--scheduler", "tcp://h:1"], "not allowed with argument"),
         (["fly"], "invalid choice: 'fly'"),
         ([], "the following arguments are required: COMMAND"),
     ],

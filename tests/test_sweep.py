@@ -1,8 +1,10 @@
 """Sweeps: rows as the closed loop computes them, durable and resumable, refusing others' files."""
 
+import concurrent.futures
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import textwrap
@@ -13,7 +15,7 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import closed_loop, sweep
+from jaxnav import cli, closed_loop, sweep
 from jaxnav.status import Outcome
 
 # One tiny planner and grid for the whole file: every test reuses the same compilation.
@@ -88,13 +90,15 @@ def test_a_larger_grid_extends_the_folder_keeping_every_row(reference, tmp_path)
     for name in (sweep.MANIFEST, sweep.EPISODES):
         (tmp_path / name).write_bytes((out / name).read_bytes())
     more = run_tiny(tmp_path, seeds=7, sigmas=[0.1, 0.2, 0.3])
-    assert (tmp_path / sweep.EPISODES).read_bytes().startswith(data)
     old = {sweep.row_key(r): r for r in rows}
     assert all(old[sweep.row_key(r)] == r for r in more if sweep.row_key(r) in old)
     assert len(more) == 21 and len({sweep.row_key(r) for r in more}) == 21
-    # seeds 5 and 6 equal an uninterrupted 7-seed sweep's (padded chunks: same program)
+    # seeds 5 and 6 equal an uninterrupted 7-seed sweep's (padded chunks: same program),
+    # and the extended file is the fresh one, byte for byte (canonical order)
     fresh = run_tiny(tmp_path / "fresh", seeds=7, sigmas=[0.1, 0.2, 0.3])
     assert fresh == more
+    fresh_data = (tmp_path / "fresh" / sweep.EPISODES).read_bytes()
+    assert (tmp_path / sweep.EPISODES).read_bytes() == fresh_data != data
 
 
 def test_sigkill_mid_sweep_then_resume_gives_the_same_rows(reference, tmp_path):
@@ -304,3 +308,159 @@ def test_atomic_write_leaves_no_temporary_file(tmp_path):
     target.write_text("old")
     sweep.atomic_write(target, b"new")
     assert target.read_bytes() == b"new" and os.listdir(tmp_path) == ["x.txt"]
+
+
+# ---------------------------------------------------------------------------------------
+# executors: the rows do not depend on where or in what order chunks ran
+
+
+class Rerouted(concurrent.futures.Executor):
+    """An executor that runs ``task`` (called as ``task(*chunk_args)``) in place of the
+    sweep's function, on ``inner``."""
+
+    def __init__(self, inner, task):
+        self.inner, self.task = inner, task
+
+    def submit(self, fn, /, *args, **kwargs):
+        assert fn is sweep.chunk_rows
+        return self.inner.submit(self.task, *args, **kwargs)
+
+
+def test_rows_out_of_order_are_put_in_canonical_order_computing_nothing(reference, tmp_path):
+    out, rows, data = reference
+    (tmp_path / sweep.MANIFEST).write_bytes((out / sweep.MANIFEST).read_bytes())
+    header, *lines = data.splitlines(keepends=True)
+    (tmp_path / sweep.EPISODES).write_bytes(header + b"".join(reversed(lines)))
+    refusing = Rerouted(None, None)
+    assert sweep.run(tmp_path, SCENARIOS, TINY, **GRID, executor=refusing) == rows
+    assert (tmp_path / sweep.EPISODES).read_bytes() == data
+
+
+def test_a_thread_pool_gives_the_in_process_file(reference, tmp_path):
+    _, rows, data = reference
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:
+        assert run_tiny(tmp_path, executor=pool) == rows
+    assert (tmp_path / sweep.EPISODES).read_bytes() == data
+
+
+def test_a_failed_chunk_keeps_the_others_and_a_rerun_computes_only_it(reference, tmp_path):
+    _, rows, data = reference
+    ran, failures = [], [RuntimeError("worker lost")]
+
+    def fail_once(*task):
+        ran.append(task[4:6])  # σ, chunk index
+        if task[4:6] == (0.1, 1) and failures:
+            raise failures.pop()
+        return sweep.chunk_rows(*task)
+
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        with pytest.raises(RuntimeError, match="worker lost") as error:
+            run_tiny(tmp_path, executor=Rerouted(pool, fail_once))
+        assert "1 of 6 chunks failed" in "".join(error.value.__notes__)
+        assert len(ran) == 6  # the chunks after the failed one ran all the same
+        manifest = json.loads((tmp_path / sweep.MANIFEST).read_text())
+        kept = {sweep.row_key(r) for r in sweep.read_rows(tmp_path / sweep.EPISODES, manifest)}
+        lost = {("paper-fig5", "tiny", 0.1, 2), ("paper-fig5", "tiny", 0.1, 3)}
+        assert kept == {sweep.row_key(r) for r in rows} - lost
+        ran.clear()
+        assert run_tiny(tmp_path, executor=Rerouted(pool, fail_once)) == rows
+    assert ran == [(0.1, 1)]
+    assert (tmp_path / sweep.EPISODES).read_bytes() == data
+
+
+@pytest.fixture(scope="module")
+def dask_client():
+    """A client of a local 2-worker Dask cluster on 127.0.0.1 (skipped without the extra)."""
+    distributed = pytest.importorskip("distributed")
+    with sweep.local_cluster(2) as cluster, distributed.Client(cluster) as client:
+        yield client
+
+
+def test_a_two_worker_dask_cluster_gives_the_in_process_file(reference, dask_client, tmp_path):
+    _, rows, data = reference
+    log = tmp_path / "pids"
+
+    def on_worker(*task):
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        return sweep.chunk_rows(*task)
+
+    with dask_client.get_executor(pure=False) as executor:
+        assert run_tiny(tmp_path / "out", executor=Rerouted(executor, on_worker)) == rows
+    assert (tmp_path / "out" / sweep.EPISODES).read_bytes() == data
+    pids = log.read_text().split()
+    assert len(pids) == 6 and len(set(pids)) == 2 and str(os.getpid()) not in pids
+
+
+def test_a_worker_killed_mid_chunk_loses_no_row(reference, dask_client, tmp_path):
+    _, rows, data = reference
+    marker = tmp_path / "killed"
+    before = set(dask_client.run(os.getpid).values())
+
+    def die_once_in_the_last_chunk(*task):
+        if task[4:6] == (0.3, 2):  # σ, chunk index
+            try:
+                os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                pass
+            else:
+                os.kill(os.getpid(), signal.SIGKILL)
+        return sweep.chunk_rows(*task)
+
+    with dask_client.get_executor(pure=False) as executor:
+        out = tmp_path / "out"
+        assert run_tiny(out, executor=Rerouted(executor, die_once_in_the_last_chunk)) == rows
+    assert marker.exists()  # a worker died in the middle of a chunk ...
+    dask_client.wait_for_workers(2, timeout=60)
+    assert len(before - set(dask_client.run(os.getpid).values())) == 1  # ... and was replaced
+    assert (out / sweep.EPISODES).read_bytes() == data
+
+
+def _cli_sweep(out, *engine):
+    args = ["sweep", "--out", str(out), "--scenarios", *SCENARIOS, "--variants", "tiny"]
+    args += ["--sigmas", "0.1", "0.3", "--seeds", "5", "--chunk", "2", "--max-steps", "8"]
+    return cli.main([*args, "--no-plots", "--quiet", *engine])
+
+
+def test_cli_workers_and_scheduler_give_the_in_process_file(
+    reference, dask_client, tmp_path, monkeypatch
+):
+    _, _, data = reference
+    monkeypatch.setitem(sweep.VARIANTS, "tiny", TINY["tiny"])
+    assert _cli_sweep(tmp_path / "a", "--scheduler", dask_client.scheduler.address) == 0
+    assert (tmp_path / "a" / sweep.EPISODES).read_bytes() == data
+    assert _cli_sweep(tmp_path / "b", "--workers", "2") == 0
+    assert (tmp_path / "b" / sweep.EPISODES).read_bytes() == data
+
+
+def test_a_scheduler_that_does_not_answer_is_one_error_line_within_seconds(
+    tmp_path, capfd, monkeypatch
+):
+    pytest.importorskip("distributed")
+    monkeypatch.setitem(sweep.VARIANTS, "tiny", TINY["tiny"])
+    with socket.socket() as s:  # a port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    start = time.monotonic()
+    assert _cli_sweep(tmp_path / "out", "--scheduler", f"tcp://127.0.0.1:{port}") == 2
+    assert time.monotonic() - start < sweep.CONNECT_TIMEOUT + 5
+    lines = capfd.readouterr().err.strip().splitlines()
+    assert lines == [
+        f"jaxnav: error: no Dask scheduler answers at tcp://127.0.0.1:{port} within 5 s (OSError)"
+    ]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({}, "either workers"),
+        ({"workers": 2, "scheduler": "tcp://127.0.0.1:1"}, "either workers"),
+        ({"workers": 0}, "workers must be an int >= 1"),
+        ({"scheduler": "tcp://x:1", "connect_timeout": 0}, "connect_timeout must be finite"),
+    ],
+)
+def test_dask_executor_refuses_bad_arguments(kwargs, match):
+    pytest.importorskip("distributed")
+    with pytest.raises(ValueError, match=match), sweep.dask_executor(**kwargs):
+        pass

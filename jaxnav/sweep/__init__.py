@@ -1,8 +1,9 @@
 r"""Uncertainty sweeps: closed-loop episodes over a grid, written durably as they finish.
 
 Presets and the grid (:mod:`._presets`), the folder's durable storage format
-(:mod:`._store`), the resumable runner (:mod:`._runner`) and the summary statistics with
-Wilson 95 % intervals (:mod:`._stats`); every public name is re-exported here.
+(:mod:`._store`), the resumable runner (:mod:`._runner`), which runs chunks here or on
+any executor, Dask's included (:mod:`._dask`), and the summary statistics with Wilson 95 %
+intervals (:mod:`._stats`); every public name is re-exported here.
 
 >>> import tempfile, jaxnav
 >>> out = tempfile.mkdtemp()
@@ -12,6 +13,7 @@ Wilson 95 % intervals (:mod:`._stats`); every public name is re-exported here.
 [(0.1, 0), (0.1, 1)]
 """
 
+from jaxnav.sweep._dask import CONNECT_TIMEOUT, dask_executor, local_cluster
 from jaxnav.sweep._presets import (
     DEFAULT_SCENARIOS,
     DEFAULT_SIGMAS,
@@ -23,6 +25,7 @@ from jaxnav.sweep._presets import (
 )
 from jaxnav.sweep._runner import (
     chunk_keys,
+    chunk_rows,
     episode_rows,
     run,
     run_chunk,
@@ -48,6 +51,7 @@ from jaxnav.sweep._store import (
     SUMMARY_CSV,
     SUMMARY_TXT,
     atomic_write,
+    canonical_order,
     format_row,
     manifest,
     merge_manifest,
@@ -55,10 +59,12 @@ from jaxnav.sweep._store import (
     parse_row,
     read_rows,
     row_key,
+    write_rows,
 )
 
 __all__ = [
     "COLUMNS",
+    "CONNECT_TIMEOUT",
     "DEFAULT_SCENARIOS",
     "DEFAULT_SIGMAS",
     "DEFAULT_VARIANTS",
@@ -73,10 +79,14 @@ __all__ = [
     "VARIANTS",
     "Z95",
     "atomic_write",
+    "canonical_order",
     "check_sigmas",
     "chunk_keys",
+    "chunk_rows",
+    "dask_executor",
     "episode_rows",
     "format_row",
+    "local_cluster",
     "manifest",
     "mean_interval",
     "merge_manifest",
@@ -93,5 +103,6 @@ __all__ = [
     "summary_csv",
     "summary_text",
     "wilson_interval",
+    "write_rows",
     "write_summary",
 ]

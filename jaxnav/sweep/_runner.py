@@ -10,18 +10,23 @@ comparisons across σ and variants).
 
 Episodes run in chunks of ``chunk`` consecutive seeds (one :func:`jaxnav.simulate_many`
 call, always a full chunk, so every row is computed by the same program whatever was
-done before). A finished chunk's rows are appended in one write and flushed to disk; a
-re-run reads the rows present and runs only the missing ones. A kill (even SIGKILL) loses
-at most the chunks in flight: a torn last line is cut off, never read as a row, and a
-resumed sweep ends with the same rows, in the same order, as an uninterrupted one. A file
-that is not a sweep of this kind, or is corrupt, is refused and left untouched.
+done before). A chunk is a task: :func:`chunk_rows` is a pure function of its grid values,
+so it may run in this process or on any :class:`concurrent.futures.Executor` (a Dask
+cluster: :func:`jaxnav.sweep.dask_executor`), in any order. Only this process writes: a
+finished chunk's rows are appended in one write and flushed to disk; a re-run reads the
+rows present and runs only the missing ones. A kill (even SIGKILL) loses at most the
+chunks in flight: a torn last line is cut off, never read as a row. When the grid is done
+the file is put in its canonical order (:func:`jaxnav.sweep.canonical_order`), so a
+resumed, a distributed and an uninterrupted in-process sweep end with the same bytes. A
+file that is not a sweep of this kind, or is corrupt, is refused and left untouched.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 import jax
@@ -47,10 +52,12 @@ from jaxnav.sweep._store import (
     EPISODES,
     METRIC_COLUMNS,
     append_lines,
+    canonical_order,
     format_row,
     manifest,
     open_folder,
     row_key,
+    write_rows,
 )
 
 # ---------------------------------------------------------------------------------------
@@ -114,6 +121,65 @@ def episode_rows(scenario: str, variant: str, sigma: float, first_seed: int, met
     return rows
 
 
+def chunk_rows(
+    scenario_name: str,
+    variant_name: str,
+    scenario: Scenario,
+    config: PlannerConfig | MPPIConfig,
+    sigma: float,
+    index: int,
+    chunk: int,
+    max_steps: int,
+    x64: bool,
+) -> list[dict]:
+    """The rows of chunk ``index`` of a cell: a pure function of its arguments.
+
+    This is the task an executor runs, so it carries everything, the float width included
+    (``x64``: a worker process does not share the caller's ``jax_enable_x64``).
+    """
+    with jax.enable_x64(x64):
+        episodes = run_chunk(scenario, config, sigma, index, chunk, max_steps)
+        return episode_rows(scenario_name, variant_name, sigma, index * chunk, episodes.metrics)
+
+
+def _portable(tree):
+    """``tree`` with its JAX arrays as NumPy arrays: a worker process unpickles a JAX array
+    in its own default dtype (float32 unless it enables x64), a NumPy array as it is."""
+    return jax.tree.map(lambda x: np.asarray(x) if isinstance(x, jax.Array) else x, tree)
+
+
+def _finished_chunks(
+    tasks: list[tuple], executor: concurrent.futures.Executor | None
+) -> Iterator[list[dict]]:
+    """The rows of each task as it finishes: in order here, or as completed on ``executor``.
+
+    On an executor a failed chunk does not stop the others: their rows still come, and the
+    first error is raised at the end. If the caller stops early (an interrupt), the tasks
+    not yet started are cancelled.
+    """
+    if executor is None:
+        for task in tasks:
+            yield chunk_rows(*task)
+        return
+    futures = [executor.submit(chunk_rows, *task) for task in tasks]
+    failed = []
+    try:
+        for future in concurrent.futures.as_completed(futures):
+            if future.exception() is None:
+                yield future.result()
+            else:
+                failed.append(future.exception())
+    finally:
+        for future in futures:
+            future.cancel()
+    if failed:
+        failed[0].add_note(
+            f"{len(failed)} of {len(tasks)} chunks failed; the rows of the others are written "
+            f"and a re-run computes only the missing ones"
+        )
+        raise failed[0]
+
+
 def run(
     out: str | os.PathLike,
     scenario_items: Iterable[str | Scenario] = DEFAULT_SCENARIOS,
@@ -124,6 +190,7 @@ def run(
     chunk: int = 10,
     max_steps: int = closed_loop.DEFAULT_MAX_STEPS,
     progress: bool = True,
+    executor: concurrent.futures.Executor | None = None,
 ) -> list[dict]:
     """Run (or resume) a sweep into folder ``out``; the rows of this grid, in grid order.
 
@@ -137,6 +204,9 @@ def run(
         chunk: episodes per batched call and per durable write.
         max_steps: step limit of every episode.
         progress: show a progress bar (tqdm, on stderr).
+        executor: where the chunks run: ``None`` (this process, one after another) or any
+            :class:`concurrent.futures.Executor`, e.g. :func:`dask_executor`'s. The rows
+            do not depend on it.
 
     Returns:
         The rows (dicts over :data:`COLUMNS`) of every grid point of this call, ordered by
@@ -155,25 +225,32 @@ def run(
     check_count("max_steps", max_steps, 1)
     out = Path(out)
     wanted = manifest(scenario_map, variant_map, chunk, max_steps)
-    rows = open_folder(out, wanted)
+    rows, known = open_folder(out, wanted)
     done = {row_key(r): r for r in rows}
     cells = [(s, v, sigma) for s in scenario_map for v in variant_map for sigma in levels]
+    x64 = bool(jax.config.jax_enable_x64)
+    scenario_args = {s: _portable(x) for s, x in scenario_map.items()}
+    variant_args = {v: _portable(c) for v, c in variant_map.items()}
+    tasks = [
+        (s, v, scenario_args[s], variant_args[v], sigma, index, chunk, max_steps, x64)
+        for s, v, sigma in cells
+        for index in range(math.ceil(seeds / chunk))
+        if any((s, v, sigma, k) not in done for k in _chunk_seeds(index, chunk, seeds))
+    ]
     missing = sum((s, v, sigma, k) not in done for s, v, sigma in cells for k in range(seeds))
-    bar = tqdm(total=missing, unit="episode", disable=not progress, desc="sweep")
-    for s, v, sigma in cells:
-        for index in range(math.ceil(seeds / chunk)):
-            wanted_seeds = range(index * chunk, min((index + 1) * chunk, seeds))
-            if all((s, v, sigma, k) in done for k in wanted_seeds):
-                continue
-            bar.set_postfix_str(f"{s} {v} σ={sigma:g}")
-            episodes = run_chunk(scenario_map[s], variant_map[v], sigma, index, chunk, max_steps)
-            new = [
-                r
-                for r in episode_rows(s, v, sigma, index * chunk, episodes.metrics)
-                if r["seed"] in wanted_seeds and row_key(r) not in done
-            ]
+    with tqdm(total=missing, unit="episode", disable=not progress, desc="sweep") as bar:
+        for finished in _finished_chunks(tasks, executor):
+            new = [r for r in finished if r["seed"] < seeds and row_key(r) not in done]
             append_lines(out / EPISODES, [format_row(r) for r in new])
             done.update((row_key(r), r) for r in new)
+            bar.set_postfix_str(f"{new[0]['scenario']} {new[0]['variant']} σ={new[0]['sigma']:g}")
             bar.update(len(new))
-    bar.close()
+    ordered = canonical_order(done.values(), known)
+    if [row_key(r) for r in ordered] != list(done):
+        write_rows(out / EPISODES, ordered)
     return [done[(s, v, sigma, k)] for s, v, sigma in cells for k in range(seeds)]
+
+
+def _chunk_seeds(index: int, chunk: int, seeds: int) -> range:
+    """The seeds of chunk ``index`` that a sweep of ``seeds`` episodes per cell keeps."""
+    return range(index * chunk, min((index + 1) * chunk, seeds))

@@ -8,6 +8,8 @@ An output folder holds
 ``episodes.csv``
     one row per episode: the grid values (:data:`KEY_COLUMNS`) and every field of
     :class:`jaxnav.Metrics` (:data:`METRIC_COLUMNS`), floats written exactly (``repr``).
+    Rows are appended as chunks finish; a finished sweep leaves them in
+    :func:`canonical_order`, so the bytes do not depend on where or when chunks ran.
 ``summary.csv``, ``summary.txt``
     rates with Wilson 95 % intervals and means with normal 95 % intervals per cell.
 """
@@ -20,7 +22,7 @@ import io
 import json
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -200,6 +202,28 @@ def read_rows(path: Path, known: Mapping) -> list[dict]:
     return rows
 
 
+def canonical_order(rows: Iterable[Mapping], known: Mapping) -> list:
+    """``rows`` ordered by scenario and variant as the manifest ``known`` lists them, then by
+    σ and seed (a fresh in-process sweep with rising σ appends them in this order)."""
+    scenario_rank = {name: i for i, name in enumerate(known["scenarios"])}
+    variant_rank = {name: i for i, name in enumerate(known["variants"])}
+    return sorted(
+        rows,
+        key=lambda r: (
+            scenario_rank[r["scenario"]],
+            variant_rank[r["variant"]],
+            r["sigma"],
+            r["seed"],
+        ),
+    )
+
+
+def write_rows(path: Path, rows: Iterable[Mapping]) -> None:
+    """Replace ``path`` by the header and ``rows``, atomically."""
+    lines = [csv_line(COLUMNS), *(format_row(r) for r in rows)]
+    atomic_write(path, "".join(lines).encode())
+
+
 def append_lines(path: Path, lines: Sequence[str]) -> None:
     """Append whole lines in one write, then flush them to disk."""
     fd = os.open(path, os.O_WRONLY | os.O_APPEND)
@@ -210,8 +234,12 @@ def append_lines(path: Path, lines: Sequence[str]) -> None:
         os.close(fd)
 
 
-def open_folder(out: Path, wanted: dict) -> list[dict]:
-    """Check or create the folder's manifest and rows file; the rows already there."""
+def open_folder(out: Path, wanted: dict) -> tuple[list[dict], dict]:
+    """Check or create the folder's manifest and rows file.
+
+    Returns:
+        The rows already there, and the folder's manifest (``wanted`` merged into it).
+    """
     out.mkdir(parents=True, exist_ok=True)
     manifest_path, episodes_path = out / MANIFEST, out / EPISODES
     old, merged = None, wanted
@@ -230,5 +258,5 @@ def open_folder(out: Path, wanted: dict) -> list[dict]:
     if merged != old:
         atomic_write(manifest_path, (json.dumps(merged, indent=1) + "\n").encode())
     if not episodes_path.exists():
-        atomic_write(episodes_path, csv_line(COLUMNS).encode())
-    return rows
+        write_rows(episodes_path, [])
+    return rows, merged
