@@ -98,6 +98,14 @@ def _metrics_line(name: str, episode) -> str:
     )
 
 
+def _first_decision(s, config):
+    """The planner's first decision from the start belief, to draw; None for MPPI, which
+    has no candidate set to show."""
+    import jaxnav
+
+    return jaxnav.plan(s.belief, s, config) if isinstance(config, jaxnav.PlannerConfig) else None
+
+
 # ---------------------------------------------------------------------------------------
 # commands
 
@@ -114,16 +122,16 @@ def demo(args) -> None:
     for ax, (name, sigma) in zip(axes, DEMO_RUNS, strict=True):
         s = scenarios.load(name).with_uncertainty(sigma)
         t0 = time.perf_counter()
-        first = jaxnav.plan(s.belief, s, config)
+        first = _first_decision(s, config)
         episode = jaxnav.simulate(jax.random.key(args.seed), s, config)
         print(f"{_metrics_line(name, episode)} ({time.perf_counter() - t0:.1f} s incl. compile)")
         plotting.plot_map(ax, s)
-        plotting.plot_decision(ax, s, s.start, first)
+        title = f"{name}, σ = {sigma:g}: {Outcome(int(episode.metrics.outcome)).label}"
+        if first is not None:
+            plotting.plot_decision(ax, s, s.start, first)
+            title += f"; first decision's risk ≤ {float(first.risk):.2g}"
         plotting.plot_episode(ax, episode, label="executed", color="tab:blue")
-        outcome = Outcome(int(episode.metrics.outcome)).label
-        ax.set_title(
-            f"{name}, σ = {sigma:g}: {outcome}; first decision's risk ≤ {float(first.risk):.2g}"
-        )
+        ax.set_title(title)
         ax.legend(loc="lower right", fontsize=7)
     args.out.mkdir(parents=True, exist_ok=True)
     save_figure(fig, args.out / "demo.png")
@@ -140,14 +148,15 @@ def run(args) -> None:
     if args.sigma is not None:
         s = s.with_uncertainty(args.sigma)
     config = sweep.VARIANTS[args.variant]
-    first = jaxnav.plan(s.belief, s, config)
+    first = _first_decision(s, config)
     episode = jaxnav.simulate(jax.random.key(args.seed), s, config, max_steps=args.max_steps)
     print(_metrics_line(s.name, episode))
     fig = plt.figure(figsize=(11, 5))
     grid = fig.add_gridspec(2, 2, width_ratios=(3, 2))
     ax = fig.add_subplot(grid[:, 0])
     plotting.plot_map(ax, s)
-    plotting.plot_decision(ax, s, s.start, first)
+    if first is not None:
+        plotting.plot_decision(ax, s, s.start, first)
     plotting.plot_episode(ax, episode, label="executed")
     ax.legend(loc="lower right", fontsize=7)
     ax.set_title(f"{s.name}, {args.variant}, seed {args.seed}")

@@ -172,6 +172,18 @@ def simulate_core(
     ``history``: the number of steps the histories hold (static, >= ``max_steps``, which
     may then be traced); default ``max_steps``. Entries after ``max_steps`` repeat the end.
     """
+    start, step, episode = _loop(scenario, config, max_steps, stop_on_infeasible, table, history)
+    return episode(jax.lax.while_loop(_running, step, start(key)))
+
+
+def _running(s: _State):
+    return s.outcome == Outcome.RUNNING
+
+
+def _loop(scenario, config, max_steps, stop_on_infeasible, table, history):
+    """The closed loop of :func:`simulate_core` as three pure functions of one episode:
+    ``start(key)`` (the first state), ``step(state)`` (decide, execute, observe, update)
+    and ``episode(state)`` (the :class:`Episode` of a final state)."""
     size = max_steps if history is None else history
     sampling = isinstance(config, MPPIConfig)
     dtype = scenario.start.dtype
@@ -179,39 +191,42 @@ def simulate_core(
     chol_start = jnp.linalg.cholesky(scenario.start_cov)
     chol_q, chol_r = jnp.linalg.cholesky(scenario.Q), jnp.linalg.cholesky(scenario.R)
     params = scoring.reward_params(scenario, config.k_sigma)
-    key, k0 = jax.random.split(key)
-    x0 = scenario.start + chol_start @ jax.random.normal(k0, (3,), dtype)
-    b0 = scenario.belief
-    records = (
-        jnp.broadcast_to(x0, (size + 1, 3)),
-        jnp.broadcast_to(b0.mean, (size + 1, 3)),
-        jnp.broadcast_to(b0.cov, (size + 1, 3, 3)),
-        jnp.zeros((size, mppi.NUM_PIECES, 3), dtype),
-        jnp.full((size,), -1, jnp.int32),
-        jnp.zeros((size,), dtype),
-        jnp.zeros((size,), dtype),
-        jnp.zeros((size,), dtype),
-    )
-    margin0 = reward_lib.obstacle_margin(b0.mean[None], b0.cov[None], params, config.ellipse)
-    clearance0 = _clearance(x0[None], scenario)
-    init = _State(
-        t=jnp.zeros((), jnp.int32),
-        # a true start that already touches an obstacle is a collision before any decision
-        outcome=jnp.where(clearance0 < 0, Outcome.COLLISION, Outcome.RUNNING).astype(jnp.int32),
-        key=key,
-        x=x0,
-        b=b0,
-        gear=jnp.zeros((), dtype),
-        cusps=jnp.zeros((), jnp.int32),
-        length=jnp.zeros((), dtype),
-        clearance=clearance0,
-        margin=margin0,
-        # MPPI's warm start; a PlannerConfig carries nothing
-        nominal=mppi.initial_nominal(config, dtype) if sampling else jnp.zeros((0, 2), dtype),
-        history=records,
-    )
 
-    def body(s: _State) -> _State:
+    def start(key: PRNGKeyArray) -> _State:
+        key, k0 = jax.random.split(key)
+        x0 = scenario.start + chol_start @ jax.random.normal(k0, (3,), dtype)
+        b0 = scenario.belief
+        records = (
+            jnp.broadcast_to(x0, (size + 1, 3)),
+            jnp.broadcast_to(b0.mean, (size + 1, 3)),
+            jnp.broadcast_to(b0.cov, (size + 1, 3, 3)),
+            jnp.zeros((size, mppi.NUM_PIECES, 3), dtype),
+            jnp.full((size,), -1, jnp.int32),
+            jnp.zeros((size,), dtype),
+            jnp.zeros((size,), dtype),
+            jnp.zeros((size,), dtype),
+        )
+        margin0 = reward_lib.obstacle_margin(b0.mean[None], b0.cov[None], params, config.ellipse)
+        clearance0 = _clearance(x0[None], scenario)
+        init = _State(
+            t=jnp.zeros((), jnp.int32),
+            # a true start that already touches an obstacle is a collision before any decision
+            outcome=jnp.where(clearance0 < 0, Outcome.COLLISION, Outcome.RUNNING).astype(jnp.int32),
+            key=key,
+            x=x0,
+            b=b0,
+            gear=jnp.zeros((), dtype),
+            cusps=jnp.zeros((), jnp.int32),
+            length=jnp.zeros((), dtype),
+            clearance=clearance0,
+            margin=margin0,
+            # MPPI's warm start; a PlannerConfig carries nothing
+            nominal=mppi.initial_nominal(config, dtype) if sampling else jnp.zeros((0, 2), dtype),
+            history=records,
+        )
+        return init
+
+    def step(s: _State) -> _State:
         key, kw, kv = jax.random.split(s.key, 3)
         if sampling:
             k_mppi = jax.random.fold_in(kw, _MPPI_STREAM)
@@ -301,26 +316,28 @@ def simulate_core(
             history=jax.tree.map(pick, ended, moved),
         )
 
-    s = jax.lax.while_loop(lambda s: s.outcome == Outcome.RUNNING, body, init)
-    xs, means, covs, us, statuses, arcs, rewards, risks = s.history
-    # repeat the final state after the last executed step
-    after = jnp.arange(size + 1) > s.t
-    xs = jnp.where(after[:, None], s.x, xs)
-    means = jnp.where(after[:, None], s.b.mean, means)
-    covs = jnp.where(after[:, None, None], s.b.cov, covs)
-    metrics = Metrics(
-        outcome=s.outcome,
-        success=s.outcome == Outcome.GOAL,
-        collision=s.outcome == Outcome.COLLISION,
-        steps=s.t,
-        time=s.t.astype(dtype) * dt,
-        path_length=s.length,
-        cusps=s.cusps,
-        min_clearance=s.clearance,
-        min_margin=s.margin,
-        goal_error=jnp.linalg.norm(s.x[:2] - scenario.goal[:2]),
-    )
-    return Episode(xs, means, covs, us, statuses, arcs, rewards, risks, metrics)
+    def episode(s: _State) -> Episode:
+        xs, means, covs, us, statuses, arcs, rewards, risks = s.history
+        # repeat the final state after the last executed step
+        after = jnp.arange(size + 1) > s.t
+        xs = jnp.where(after[:, None], s.x, xs)
+        means = jnp.where(after[:, None], s.b.mean, means)
+        covs = jnp.where(after[:, None, None], s.b.cov, covs)
+        metrics = Metrics(
+            outcome=s.outcome,
+            success=s.outcome == Outcome.GOAL,
+            collision=s.outcome == Outcome.COLLISION,
+            steps=s.t,
+            time=s.t.astype(dtype) * dt,
+            path_length=s.length,
+            cusps=s.cusps,
+            min_clearance=s.clearance,
+            min_margin=s.margin,
+            goal_error=jnp.linalg.norm(s.x[:2] - scenario.goal[:2]),
+        )
+        return Episode(xs, means, covs, us, statuses, arcs, rewards, risks, metrics)
+
+    return start, step, episode
 
 
 # The configs are pytrees (their static part selects the program) and max_steps is traced
@@ -331,10 +348,22 @@ _simulate_jit = jax.jit(simulate_core, static_argnames=_STATIC)
 
 @functools.partial(jax.jit, static_argnames=_STATIC)
 def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible, table, history):
-    def run(k):
-        return simulate_core(k, scenario, config, max_steps, stop_on_infeasible, table, history)
+    # vmap(simulate_core) would batch the while loop, which traces its body again until
+    # the batched carry settles; one loop over the batch, stepping it with vmap(step) and
+    # keeping the finished episodes as they are, is the same computation traced once.
+    start, step, episode = _loop(scenario, config, max_steps, stop_on_infeasible, table, history)
 
-    return jax.vmap(run)(keys)
+    def step_running(states: _State) -> _State:
+        running = _running(states)
+        return jax.tree.map(
+            lambda new, old: jnp.where(running.reshape((-1,) + (1,) * (old.ndim - 1)), new, old),
+            jax.vmap(step)(states),
+            states,
+        )
+
+    states = jax.vmap(start)(keys)
+    states = jax.lax.while_loop(lambda s: jnp.any(_running(s)), step_running, states)
+    return jax.vmap(episode)(states)
 
 
 def _history_size(max_steps: int) -> int:

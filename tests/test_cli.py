@@ -127,6 +127,18 @@ def test_run_and_demo_write_their_figures(tmp_path, capsys):
     assert (tmp_path / "demo.png").is_file()
 
 
+def test_run_draws_an_mppi_episode_without_a_first_plan(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sweep.VARIANTS, "mppi-tiny", jaxnav.MPPIConfig(rollouts=64))
+    argv = ["run", "paper-fig5", "--variant", "mppi-tiny", "--max-steps", "4"]
+    assert cli.main([*argv, "--out", str(tmp_path)]) == 0
+    line, wrote = capsys.readouterr().out.splitlines()
+    assert line.startswith("paper-fig5: ") and " steps, path " in line
+    figure = tmp_path / "run-paper-fig5-mppi-tiny-seed0.png"
+    assert wrote == f"wrote {figure}"
+    with Image.open(figure) as png:
+        assert png.size[0] > png.size[1] > 300
+
+
 def test_bench_outside_a_checkout_gives_one_line(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(cli, "__file__", str(tmp_path / "jaxnav" / "cli.py"))
     assert cli.main(["bench", "belief"]) == 2
