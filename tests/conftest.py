@@ -46,15 +46,14 @@ def _release_compiled_programs():
 def pytest_collection_finish(session):
     """Start executing the notebooks in the background when their tests are collected.
 
-    Not in a pytest-xdist worker: every worker collects every test, and only the one that
-    is handed test_notebooks.py should run them (its fixture starts them there).
+    Every pytest-xdist worker collects every test; only the first starts the run, into the
+    folder that this run's id names, where whichever worker runs test_notebooks.py finds it.
     """
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        return
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
     if any(item.path.name == "test_notebooks.py" for item in session.items):
-        from pathlib import Path
-
         import notebook_runner
 
-        out = Path(tempfile.mkdtemp(prefix="jaxnav-notebooks-"))
-        session.config.notebook_run = (notebook_runner.start(out), out)
+        out = notebook_runner.run_folder(os.environ.get("PYTEST_XDIST_TESTRUNUID"))
+        if worker in (None, "gw0"):
+            notebook_runner.start(out)
+        session.config.notebook_run = out

@@ -1,8 +1,5 @@
 """The notebooks run top to bottom in a fresh kernel, draw their figures, and are stored clean."""
 
-import tempfile
-from pathlib import Path
-
 import nbformat
 import notebook_runner
 import pytest
@@ -12,12 +9,11 @@ from notebook_runner import NOTEBOOKS
 @pytest.fixture(scope="module")
 def executed(request):
     """The folder of executed notebooks (the run conftest started, or one started now)."""
-    run = getattr(request.config, "notebook_run", None)
-    if run is None:
-        out = Path(tempfile.mkdtemp(prefix="jaxnav-notebooks-"))
-        run = (notebook_runner.start(out), out)
-    proc, out = run
-    assert proc.wait(timeout=600) == 0
+    out = getattr(request.config, "notebook_run", None)
+    if out is None:
+        out = notebook_runner.run_folder(None)
+        notebook_runner.start(out)
+    assert notebook_runner.wait(out, timeout=900) == "ok"
     return out
 
 
