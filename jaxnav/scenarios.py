@@ -211,14 +211,14 @@ def _finite_array(name: str, value, shape: tuple[int | None, ...]) -> np.ndarray
     return arr
 
 
-def _obstacles(value) -> np.ndarray:
+def _obstacles(name: str, value) -> np.ndarray:
     """Obstacle points (M, 2); an empty sequence (or None) means no obstacles."""
     if value is None:
         return np.zeros((0, 2))
-    arr = _numeric("obstacles", value)
+    arr = _numeric(name, value)
     if arr.shape == (0,):  # [] or (): no obstacles
         return np.zeros((0, 2))
-    return _finite_array("obstacles", arr, (None, 2))
+    return _finite_array(name, arr, (None, 2))
 
 
 def _dtype(dtype):
@@ -234,17 +234,20 @@ def _dtype(dtype):
     return dtype
 
 
-def _covariance(name: str, std, cov, dim: int) -> np.ndarray:
+def _covariance(std_name: str, cov_name: str, std, cov, dim: int) -> np.ndarray:
     """A covariance from exactly one of ``std`` (dim,) or ``cov`` (dim, dim)."""
     if (std is None) == (cov is None):
-        raise ValueError(f"{name}: give exactly one of a std ({dim},) or a cov ({dim}, {dim})")
+        raise ValueError(
+            f"give exactly one of {std_name} ({dim},) or {cov_name} ({dim}, {dim}), "
+            f"got {'both' if std is not None else 'neither'}"
+        )
     if std is not None:
-        std = _finite_array(f"{name} std", std, (dim,))
+        std = _finite_array(std_name, std, (dim,))
         if np.any(std <= 0):
-            raise ValueError(f"{name} std must be > 0, got {std.tolist()}")
+            raise ValueError(f"{std_name} must be > 0, got {std.tolist()}")
         cov = np.diag(std**2)
-    cov = _finite_array(f"{name} cov", cov, (dim, dim))
-    check_covariance(f"{name} cov", cov, dim)
+    cov = _finite_array(cov_name, cov, (dim, dim))
+    check_covariance(cov_name, cov, dim)
     return cov
 
 
@@ -281,33 +284,85 @@ def make_scenario(
     >>> s.obstacles.shape, s.obstacle_radii.shape
     ((1, 2), (1,))
     """
-    start = _finite_array("start", start, (3,))
-    goal = _finite_array("goal", goal, (3,))
-    obstacles = _obstacles(obstacles)
-    m = obstacles.shape[0]
-    radii = np.zeros(m) if obstacle_radii is None else obstacle_radii
-    radii = _finite_array("obstacle_radii", radii, (m,))
-    if np.any(radii < 0):
-        raise ValueError(f"obstacle_radii must be >= 0, got {radii.tolist()}")
-    if bounds is not None:
-        bounds = tuple(float(b) for b in _finite_array("bounds", bounds, (4,)))
-        if not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
-            raise ValueError(f"bounds must be (xmin < xmax, ymin < ymax), got {bounds}")
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"name must be a non-empty string, got {name!r}")
-    _noise_model("noise_model", noise_model)
-    values = dict(
+    given = dict(
         start=start,
-        start_cov=_covariance("start", start_std, start_cov, 3),
         goal=goal,
-        goal_eps=_positive("goal_eps", goal_eps),
+        start_std=start_std,
+        start_cov=start_cov,
+        goal_eps=goal_eps,
+        obstacles=obstacles,
+        obstacle_radii=obstacle_radii,
+        vehicle_radius=vehicle_radius,
+        v_max=v_max,
+        omega_max=omega_max,
+        actuator_std=actuator_std,
+        actuator_cov=actuator_cov,
+        sensor_std=sensor_std,
+        sensor_cov=sensor_cov,
+        noise_model=noise_model,
+        name=name,
+        bounds=bounds,
+    )
+    return _build({k: k for k in given}, given, dtype)
+
+
+_TOML_PATHS = {
+    "start": "start.pose",
+    "goal": "goal.pose",
+    "start_std": "start.std",
+    "start_cov": "start.cov",
+    "goal_eps": "goal.eps",
+    "obstacles": "obstacles.points",
+    "obstacle_radii": "obstacles.radii",
+    "vehicle_radius": "vehicle.radius",
+    "v_max": "vehicle.v_max",
+    "omega_max": "vehicle.omega_max",
+    "actuator_std": "noise.actuator_std",
+    "actuator_cov": "noise.actuator_cov",
+    "sensor_std": "noise.sensor_std",
+    "sensor_cov": "noise.sensor_cov",
+    "noise_model": "noise.model",
+    "name": "name",
+    "bounds": "map.bounds",
+}
+"""Where each of :func:`make_scenario`'s values is in a TOML file, for :func:`from_dict`'s
+messages."""
+
+
+def _build(names: dict[str, str], given: dict, dtype) -> Scenario:
+    """:func:`make_scenario` of the values ``given`` (keyed as its parameters), its messages
+    naming each value as ``names`` does."""
+
+    def covariance(kind: str, dim: int):
+        std, cov = f"{kind}_std", f"{kind}_cov"
+        return _covariance(names[std], names[cov], given[std], given[cov], dim)
+
+    obstacles = _obstacles(names["obstacles"], given["obstacles"])
+    m = obstacles.shape[0]
+    radii = np.zeros(m) if given["obstacle_radii"] is None else given["obstacle_radii"]
+    radii = _finite_array(names["obstacle_radii"], radii, (m,))
+    if np.any(radii < 0):
+        raise ValueError(f"{names['obstacle_radii']} must be >= 0, got {radii.tolist()}")
+    bounds, name, noise_model = given["bounds"], given["name"], given["noise_model"]
+    if bounds is not None:
+        bounds = tuple(float(b) for b in _finite_array(names["bounds"], bounds, (4,)))
+        if not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
+            raise ValueError(f"{names['bounds']} must be (xmin < xmax, ymin < ymax), got {bounds}")
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"{names['name']} must be a non-empty string, got {name!r}")
+    _noise_model(names["noise_model"], noise_model)
+    values = dict(
+        start=_finite_array(names["start"], given["start"], (3,)),
+        start_cov=covariance("start", 3),
+        goal=_finite_array(names["goal"], given["goal"], (3,)),
+        goal_eps=_positive(names["goal_eps"], given["goal_eps"]),
         obstacles=obstacles,
         obstacle_radii=radii,
-        vehicle_radius=_nonnegative("vehicle_radius", vehicle_radius),
-        v_max=_positive("v_max", v_max),
-        omega_max=_positive("omega_max", omega_max),
-        Q=_covariance("actuator", actuator_std, actuator_cov, 2),
-        R=_covariance("sensor", sensor_std, sensor_cov, 3),
+        vehicle_radius=_nonnegative(names["vehicle_radius"], given["vehicle_radius"]),
+        v_max=_positive(names["v_max"], given["v_max"]),
+        omega_max=_positive(names["omega_max"], given["omega_max"]),
+        Q=covariance("actuator", 2),
+        R=covariance("sensor", 3),
     )
     dtype = _dtype(dtype)
     arrays = {k: jnp.asarray(v, dtype=dtype) for k, v in values.items()}
@@ -407,13 +462,9 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
         if "pose" not in table:
             raise ValueError(f"{source}: missing field {key}.pose (x, y, yaw)")
     try:
-        _noise_model("noise.model", noise.get("model", "additive"))
-    except ValueError as err:
-        raise ValueError(f"{source}: {err}") from None
-    try:
-        return make_scenario(
-            start["pose"],
-            goal["pose"],
+        given = dict(
+            start=start["pose"],
+            goal=goal["pose"],
             start_std=start.get("std"),
             start_cov=start.get("cov"),
             goal_eps=goal.get("eps", 0.25),
@@ -430,6 +481,7 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
             name=doc.get("name", source),
             bounds=map_.get("bounds"),
         )
+        return _build(_TOML_PATHS, given, None)
     except ValueError as err:
         raise ValueError(f"{source}: {err}") from None
 
