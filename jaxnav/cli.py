@@ -79,12 +79,9 @@ def _figure_bytes(fig, suffix: str = "png") -> bytes:
 
 
 def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` to ``path`` atomically (complete or absent); close it; the path."""
-    import matplotlib.pyplot as plt
-
+    """Write ``fig`` to ``path`` atomically (complete or absent); the path."""
     fig.tight_layout()
     sweep.atomic_write(path, _figure_bytes(fig, path.suffix.lstrip(".")))
-    plt.close(fig)
     print(f"wrote {path}")
     return path
 
@@ -112,35 +109,24 @@ def _first_decision(s, config):
 
 def demo(args) -> None:
     """The paper's Fig. 4 scenarios end to end, one figure (``OUT/demo.png``)."""
-    import matplotlib.pyplot as plt
-
     import jaxnav
     from jaxnav import plotting
 
     config = sweep.VARIANTS[args.variant]
-    fig, axes = plt.subplots(1, len(DEMO_RUNS), figsize=(6 * len(DEMO_RUNS), 5))
-    for ax, (name, sigma) in zip(axes, DEMO_RUNS, strict=True):
+    runs = []
+    for name, sigma in DEMO_RUNS:
         s = scenarios.load(name).with_uncertainty(sigma)
         t0 = time.perf_counter()
         first = _first_decision(s, config)
         episode = jaxnav.simulate(jax.random.key(args.seed), s, config)
         print(f"{_metrics_line(name, episode)} ({time.perf_counter() - t0:.1f} s incl. compile)")
-        plotting.plot_map(ax, s)
-        title = f"{name}, σ = {sigma:g}: {Outcome(int(episode.metrics.outcome)).label}"
-        if first is not None:
-            plotting.plot_decision(ax, s, s.start, first)
-            title += f"; first decision's risk ≤ {float(first.risk):.2g}"
-        plotting.plot_episode(ax, episode, label="executed", color="tab:blue")
-        ax.set_title(title)
-        ax.legend(loc="lower right", fontsize=7)
+        runs.append((s, sigma, episode, first))
     args.out.mkdir(parents=True, exist_ok=True)
-    save_figure(fig, args.out / "demo.png")
+    save_figure(plotting.demo_figure(runs), args.out / "demo.png")
 
 
 def run(args) -> None:
     """One closed-loop episode: metrics, ``OUT/run-….png`` and, with ``--gif``, a GIF."""
-    import matplotlib.pyplot as plt
-
     import jaxnav
     from jaxnav import plotting
 
@@ -151,20 +137,8 @@ def run(args) -> None:
     first = _first_decision(s, config)
     episode = jaxnav.simulate(jax.random.key(args.seed), s, config, max_steps=args.max_steps)
     print(_metrics_line(s.name, episode))
-    fig = plt.figure(figsize=(11, 5))
-    grid = fig.add_gridspec(2, 2, width_ratios=(3, 2))
-    ax = fig.add_subplot(grid[:, 0])
-    plotting.plot_map(ax, s)
-    if first is not None:
-        plotting.plot_decision(ax, s, s.start, first)
-    plotting.plot_episode(ax, episode, label="executed")
-    ax.legend(loc="lower right", fontsize=7)
-    ax.set_title(f"{s.name}, {args.variant}, seed {args.seed}")
-    ax_v = fig.add_subplot(grid[0, 1])
-    ax_w = fig.add_subplot(grid[1, 1], sharex=ax_v)
-    steps = int(episode.metrics.steps)
-    plotting.plot_controls(ax_v, ax_w, episode.controls[:steps], config.dt, color="tab:blue")
-    ax_v.set_title("executed controls")
+    title = f"{s.name}, {args.variant}, seed {args.seed}"
+    fig = plotting.episode_figure(s, episode, config.dt, first, title)
     args.out.mkdir(parents=True, exist_ok=True)
     stem = f"run-{s.name}-{args.variant}-seed{args.seed}"
     save_figure(fig, args.out / f"{stem}.png")
@@ -175,33 +149,18 @@ def run(args) -> None:
 
 def sweep_plots(out: Path, table, scenario_map, variant_map, sigmas, paths: int, chunk, steps):
     """Rates, path length and decision paths of a sweep, written to ``OUT/*.png``."""
-    import matplotlib.pyplot as plt
-
     from jaxnav import plotting
 
-    names = list(scenario_map)
-    for file, metrics in (
-        ("rates.png", ("success", "collision")),
-        ("path_length.png", ("path_length",)),
-    ):
-        fig, axes = plt.subplots(
-            len(metrics), len(names), figsize=(4.5 * len(names), 3.2 * len(metrics)), squeeze=False
-        )
-        for row, metric in enumerate(metrics):
-            for col, name in enumerate(names):
-                plotting.plot_sweep(axes[row, col], table, metric, scenario=name)
-                axes[row, col].set_title(name, fontsize=9)
+    variant, episodes = next(iter(variant_map)), None
+    if paths:  # the first variant's episodes of the first seeds, recomputed
+        config = variant_map[variant]
+        episodes = {
+            name: sweep.sample_paths(s, config, sigmas, paths, chunk, steps)
+            for name, s in scenario_map.items()
+        }
+    title = f", {variant}: first {paths} seeds per σ"
+    for file, fig in plotting.sweep_figures(table, scenario_map, episodes, title).items():
         save_figure(fig, out / file)
-    if paths:
-        variant = next(iter(variant_map))
-        fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 5), squeeze=False)
-        for ax, name in zip(axes[0], names, strict=True):
-            s = scenario_map[name]
-            episodes = sweep.sample_paths(s, variant_map[variant], sigmas, paths, chunk, steps)
-            plotting.plot_map(ax, s)
-            plotting.plot_sweep_paths(ax, episodes)
-            ax.set_title(f"{name}, {variant}: first {paths} seeds per σ", fontsize=9)
-        save_figure(fig, out / "paths.png")
 
 
 def sweep_command(args) -> None:

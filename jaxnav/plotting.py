@@ -35,7 +35,9 @@ __all__ = [
     "animate_episode",
     "candidate_tracks",
     "control_signal",
+    "demo_figure",
     "ellipse_axes",
+    "episode_figure",
     "plot_candidates",
     "plot_controls",
     "plot_cost_to_go",
@@ -45,6 +47,7 @@ __all__ = [
     "plot_map",
     "plot_sweep",
     "plot_sweep_paths",
+    "sweep_figures",
 ]
 
 
@@ -402,3 +405,85 @@ def animate_episode(
     movie.save(tmp, writer=animation.PillowWriter(fps=fps))
     os.replace(tmp, path)
     return fig
+
+
+# ---------------------------------------------------------------------------------------
+# whole figures: the layouts of the command line's outputs
+
+
+def _decision_title(first: Decision | None) -> str:
+    """ "; first decision's risk ≤ r" for a planner's decision, nothing without one (MPPI)."""
+    return "" if first is None else f"; first decision's risk ≤ {float(first.risk):.2g}"
+
+
+def demo_figure(runs: Sequence[tuple[Scenario, float, Episode, Decision | None]]) -> Figure:
+    """One panel per run ``(scenario, sigma, episode, first decision or None)``: the map,
+    the first decision (when there is one) and the executed episode, titled by outcome."""
+    from jaxnav.status import Outcome
+
+    fig = Figure(figsize=(6 * len(runs), 5))
+    for i, (s, sigma, episode, first) in enumerate(runs):
+        ax = fig.add_subplot(1, len(runs), i + 1)
+        plot_map(ax, s)
+        if first is not None:
+            plot_decision(ax, s, s.start, first)
+        plot_episode(ax, episode, label="executed", color="tab:blue")
+        outcome = Outcome(int(episode.metrics.outcome)).label
+        ax.set_title(f"{s.name}, σ = {sigma:g}: {outcome}{_decision_title(first)}")
+        ax.legend(loc="lower right", fontsize=7)
+    return fig
+
+
+def episode_figure(
+    scenario: Scenario, episode: Episode, dt: float, first: Decision | None = None, title=""
+) -> Figure:
+    """The map with the first decision (when given) and the episode, beside the executed
+    controls v and ω over time (``dt``: the decision period)."""
+    _check_episode(episode)
+    fig = Figure(figsize=(11, 5))
+    grid = fig.add_gridspec(2, 2, width_ratios=(3, 2))
+    ax = fig.add_subplot(grid[:, 0])
+    plot_map(ax, scenario)
+    if first is not None:
+        plot_decision(ax, scenario, scenario.start, first)
+    plot_episode(ax, episode, label="executed")
+    ax.legend(loc="lower right", fontsize=7)
+    ax.set_title(title)
+    ax_v = fig.add_subplot(grid[0, 1])
+    ax_w = fig.add_subplot(grid[1, 1], sharex=ax_v)
+    steps = int(episode.metrics.steps)
+    plot_controls(ax_v, ax_w, episode.controls[:steps], dt, color="tab:blue")
+    ax_v.set_title("executed controls")
+    return fig
+
+
+def sweep_figures(
+    summary: Sequence[Mapping],
+    scenarios: Mapping[str, Scenario],
+    paths: Mapping[str, Mapping[float, Episode]] | None = None,
+    paths_title: str = "",
+) -> dict[str, Figure]:
+    """The figures of a sweep by file name: ``rates.png`` (success and collision rates
+    against σ), ``path_length.png``, and with ``paths`` (scenario name -> episodes by σ)
+    ``paths.png``; one column per scenario."""
+    names = list(scenarios)
+    figures = {}
+    for file, metrics in (
+        ("rates.png", ("success", "collision")),
+        ("path_length.png", ("path_length",)),
+    ):
+        fig = Figure(figsize=(4.5 * len(names), 3.2 * len(metrics)))
+        axes = fig.subplots(len(metrics), len(names), squeeze=False)
+        for row, metric in enumerate(metrics):
+            for col, name in enumerate(names):
+                plot_sweep(axes[row, col], summary, metric, scenario=name)
+                axes[row, col].set_title(name, fontsize=9)
+        figures[file] = fig
+    if paths:
+        fig = Figure(figsize=(6 * len(names), 5))
+        for ax, name in zip(fig.subplots(1, len(names), squeeze=False)[0], names, strict=True):
+            plot_map(ax, scenarios[name])
+            plot_sweep_paths(ax, paths[name])
+            ax.set_title(f"{name}{paths_title}", fontsize=9)
+        figures["paths.png"] = fig
+    return figures

@@ -222,3 +222,33 @@ def test_episode_gif_has_one_frame_per_step(tmp_path):
 def test_plots_refuse_bad_input(ax, draw, match):
     with pytest.raises(ValueError, match=match):
         draw(ax)
+
+
+# whole figures: the command line's layouts
+
+
+def test_sweep_figures_one_panel_per_scenario_and_metric():
+    world = scenarios.load("paper-fig5")
+    figures = plotting.sweep_figures(_summary(), {"s": world})
+    assert sorted(figures) == ["path_length.png", "rates.png"]
+    assert [len(figures[f].axes) for f in ("rates.png", "path_length.png")] == [2, 1]
+    assert [ax.get_ylabel() for ax in figures["rates.png"].axes] == [
+        "success rate",
+        "collision rate",
+    ]
+    paths = {"s": {0.1: stack([synthetic_episode(2), synthetic_episode(3)])}}
+    figures = plotting.sweep_figures(_summary(), {"s": world}, paths, ", first seeds")
+    (ax,) = figures["paths.png"].axes
+    lengths = [len(line.get_xdata()) for line in ax.lines]
+    assert ax.get_title() == "s, first seeds" and lengths[-2:] == [3, 4]  # after the map's
+
+
+def test_episode_and_demo_figures_title_the_outcome_and_show_a_decision_only_if_given():
+    world = scenarios.load("paper-fig5")
+    episode = synthetic_episode(3)
+    fig = plotting.episode_figure(world, episode, 1.0, title="run")
+    assert [ax.get_title() for ax in fig.axes] == ["run", "executed controls", ""]
+    (demo_ax,) = plotting.demo_figure([(world, 0.2, episode, None)]).axes
+    assert demo_ax.get_title() == "paper-fig5, σ = 0.2: goal"  # no decision: no risk
+    labels = [line.get_label() for line in demo_ax.lines]
+    assert "decision path" not in labels and "executed: true" in labels
