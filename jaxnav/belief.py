@@ -451,6 +451,24 @@ def _symmetric(M: Array) -> Array:
     return 0.5 * (M + M.T)
 
 
+def _solve_spd3(S: Array, B: Array) -> Array:
+    """``S⁻¹ B`` for a symmetric positive definite 3 × 3 ``S``: a Cholesky solve written out
+    in scalars. Batched over thousands of candidates, LAPACK's per-matrix call dominated the
+    rollout (9x slower than without the update); these are elementwise operations."""
+    l00 = jnp.sqrt(S[0, 0])
+    l10, l20 = S[1, 0] / l00, S[2, 0] / l00
+    l11 = jnp.sqrt(S[1, 1] - l10 * l10)
+    l21 = (S[2, 1] - l20 * l10) / l11
+    l22 = jnp.sqrt(S[2, 2] - l20 * l20 - l21 * l21)
+    y0 = B[0] / l00  # L y = B, row by row
+    y1 = (B[1] - l10 * y0) / l11
+    y2 = (B[2] - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22  # Lᵀ x = y
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return jnp.stack([x0, x1, x2])
+
+
 def _expected_update(P: tuple, R: Array) -> tuple[Array, ...]:
     """Covariance entries after an update by ``z = x + v``, ``v ~ N(0, R)`` (Joseph form)."""
     p00, p01, p02, p11, p12, p22 = P
@@ -458,7 +476,7 @@ def _expected_update(P: tuple, R: Array) -> tuple[Array, ...]:
         [jnp.stack([p00, p01, p02]), jnp.stack([p01, p11, p12]), jnp.stack([p02, p12, p22])]
     )
     S = _symmetric(M + R)
-    K = cho_solve(cho_factor(S, lower=True), M).T  # P S⁻¹ (M, S symmetric)
+    K = _solve_spd3(S, M).T  # P S⁻¹ (M, S symmetric)
     IK = jnp.eye(3, dtype=M.dtype) - K
     C = IK @ M @ IK.T + K @ R @ K.T
     C = _symmetric(C)

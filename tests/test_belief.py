@@ -178,6 +178,30 @@ def test_rollout_pair_is_both_rollouts_bit_for_bit(model):
         belief.rollout_pair(b, us, 0.6, Q, model, "additive", jnp.eye(2))
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_the_written_out_cholesky_solve_is_as_accurate_as_lapack(dtype):
+    """The expected update's 3 x 3 solve, over SPD matrices of condition number 1 to 1e6:
+    its error against NumPy's float64 solve is within 4x that of LAPACK's Cholesky solve
+    in the same dtype (jax.scipy's cho_solve, which it replaced), and exact on I."""
+    from jax.scipy.linalg import cho_factor, cho_solve
+
+    rng = np.random.default_rng(3)
+    for cond in (1.0, 1e2, 1e6):
+        q, _ = np.linalg.qr(rng.normal(size=(200, 3, 3)))
+        eig = np.stack([np.ones(200), np.full(200, np.sqrt(cond)), np.full(200, cond)], -1)
+        S = np.einsum("nij,nj,nkj->nik", q, eig / cond, q)
+        S = 0.5 * (S + np.swapaxes(S, 1, 2))
+        B = rng.normal(size=(200, 3, 3))
+        want = np.linalg.solve(S, B)
+        Sd, Bd = S.astype(dtype), B.astype(dtype)
+        got = np.asarray(jax.vmap(belief._solve_spd3)(Sd, Bd), np.float64)
+        lapack = jax.vmap(lambda s, x: cho_solve(cho_factor(s, lower=True), x))(Sd, Bd)
+        err, err_lapack = (np.abs(x - want).max() for x in (got, np.asarray(lapack, np.float64)))
+        assert err <= 4 * err_lapack + 10 * np.finfo(dtype).eps, (cond, err, err_lapack)
+    eye = jnp.eye(3, dtype=dtype)
+    assert np.array_equal(belief._solve_spd3(eye, 2 * eye), 2 * eye)
+
+
 @pytest.mark.parametrize("model", MODELS)
 def test_rollout_gradient_matches_finite_differences(model):
     """What refinement differentiates: predicted covariance and mean w.r.t. the pieces
