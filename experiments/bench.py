@@ -554,6 +554,38 @@ def bench_sweep(seeds: int = 100, chunk: int = 10, max_steps: int = 30, tasks: i
 SECTIONS["sweep"] = bench_sweep
 
 
+# ---------------------------------------------------------------------------------------
+# cache: the persistent compilation cache, first process against the next
+
+
+def bench_cache() -> None:
+    """Wall time of ``jaxnav demo`` in a fresh process with an empty compilation cache
+    folder (``JAXNAV_CACHE_DIR``), then in a second process that finds the first's
+    programs there; the ratio is what compiling once per machine saves."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    folder = tempfile.mkdtemp(prefix="jaxnav-bench-cache-")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    env["JAXNAV_CACHE_DIR"] = os.path.join(folder, "xla")
+    argv = [sys.executable, "-m", "jaxnav.cli", "demo", "--out", os.path.join(folder, "fig")]
+    times = []
+    for _ in range(2):
+        t0 = time.perf_counter()
+        subprocess.run(argv, env=env, check=True, capture_output=True)
+        times.append(time.perf_counter() - t0)
+    entries = len(os.listdir(env["JAXNAV_CACHE_DIR"]))
+    print(
+        f"jaxnav demo: first process {times[0]:.1f} s (empty cache), second {times[1]:.1f} s "
+        f"({entries} cached programs): {times[0] / times[1]:.1f}x; target: a few seconds"
+    )
+
+
+SECTIONS["cache"] = bench_cache
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sections", nargs="*", help=f"any of {sorted(SECTIONS)}; default: all")

@@ -467,6 +467,8 @@ def sweep_figures(
     against σ), ``path_length.png``, and with ``paths`` (scenario name -> episodes by σ)
     ``paths.png``; one column per scenario."""
     names = list(scenarios)
+    if paths and set(paths) != set(names):
+        raise ValueError(f"paths must have episodes for the scenarios {names}, got {list(paths)}")
     figures = {}
     for file, metrics in (
         ("rates.png", ("success", "collision")),

@@ -241,6 +241,8 @@ def test_sweep_figures_one_panel_per_scenario_and_metric():
     (ax,) = figures["paths.png"].axes
     lengths = [len(line.get_xdata()) for line in ax.lines]
     assert ax.get_title() == "s, first seeds" and lengths[-2:] == [3, 4]  # after the map's
+    with pytest.raises(ValueError, match=r"paths must have episodes for the scenarios \['s'\]"):
+        plotting.sweep_figures(_summary(), {"s": world}, {"other": paths["s"]})
 
 
 def test_episode_and_demo_figures_title_the_outcome_and_show_a_decision_only_if_given():

@@ -218,6 +218,7 @@ def test_a_folder_computed_otherwise_is_refused(reference, tmp_path, changes, ma
         ({"seeds": 0}, "seeds must be an int >= 1"),
         ({"chunk": True}, "chunk must be an int >= 1"),
         ({"max_steps": 0}, "max_steps must be an int >= 1"),
+        ({"executor": 2}, "executor must be a concurrent.futures.Executor or None, got int"),
         ({"variant_items": ["nope"]}, "unknown variant 'nope'"),
         ({"variant_items": {"x": "algorithm1"}}, "must map a name to a PlannerConfig"),
         ({"scenario_items": []}, "at least one scenario"),

@@ -223,6 +223,10 @@ def run(
     check_count("seeds", seeds, 1)
     check_count("chunk", chunk, 1)
     check_count("max_steps", max_steps, 1)
+    if executor is not None and not isinstance(executor, concurrent.futures.Executor):
+        raise ValueError(
+            f"executor must be a concurrent.futures.Executor or None, got {type(executor).__name__}"
+        )
     out = Path(out)
     wanted = manifest(scenario_map, variant_map, chunk, max_steps)
     rows, known = open_folder(out, wanted)
