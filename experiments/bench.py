@@ -252,6 +252,7 @@ def bench_plan(repeats: int = 7) -> None:
             dataclasses.replace(default, rule="paper", num_durations=1024),
         ),
         ("chance G=1024", jnp.float32, dataclasses.replace(default, num_durations=1024)),
+        ("default, bound all", jnp.float32, dataclasses.replace(default, risk_chunk=None)),
     ]
     rates, times = {}, {}
     for label, dtype, config in runs:
@@ -273,8 +274,22 @@ def bench_plan(repeats: int = 7) -> None:
         print(f"chance / paper decision time at G = {g}: {ratio:.2f}x (target: ≤ 2x)")
     ratio = times["default float32"] / times["paper G=1024 float32"]
     print(f"default / former default (paper, G = 1024) decision time: {ratio:.2f}x")
-    # The sampling baseline with the same cost-to-go table (built once, outside the timing).
+    ratio = times["default, bound all float32"] / times["default float32"]
+    print(f"bounding every candidate / in progress order (the default): {ratio:.2f}x")
+    # The first decision is one state; the states of a closed-loop episode (paper-fig4b
+    # at σ 0.2, seed 0) show the spread: near obstacles the search takes more passes.
     s32 = s.astype(jnp.float32)
+    ep = jaxnav.simulate(jax.random.key(0), s32, default)
+    states = [jaxnav.belief.Belief(ep.means[k], ep.covs[k]) for k in range(int(ep.metrics.steps))]
+    for label in ("default", "default, bound all"):
+        config = dict((r[0], r[2]) for r in runs)[label]
+        per = [median_seconds(lambda b=b, c=config: jaxnav.plan(b, s32, c), 3) for b in states]
+        times[f"episode {label}"] = statistics.median(per)
+        print(
+            f"{label:>22}: over the {len(states)} decisions of an episode: median"
+            f" {statistics.median(per) * 1e3:.1f} ms, max {max(per) * 1e3:.1f} ms"
+        )
+    # The sampling baseline with the same cost-to-go table (built once, outside the timing).
     for rollouts in (256, 1024):
         config = mppi.MPPIConfig(rollouts=rollouts)
         table = mppi.resolve_table(s32, config, None, jnp.float32)
@@ -288,8 +303,9 @@ def bench_plan(repeats: int = 7) -> None:
         t = median_seconds(once, repeats)
         times[f"mppi {rollouts}"] = t
         print(f"MPPI, {rollouts} rollouts (float32): {t * 1e3:.1f} ms per decision")
-    ratio = times["default float32"] / times["mppi 1024"]
-    print(f"default / MPPI (1,024 rollouts) decision time: {ratio:.2f}x (target: ≤ 1x)")
+    for rollouts in (256, 1024):
+        ratio = times["default float32"] / times[f"mppi {rollouts}"]
+        print(f"default / MPPI ({rollouts:,} rollouts) decision time: {ratio:.2f}x (target: ≤ 1x)")
     # The baseline scores candidates one by one until Algorithm 1 stops. Warm up its one
     # Reeds-Shepp call, then time decisions whose search is long (larger uncertainty).
     config = jaxnav.PlannerConfig(rule="sequential", num_durations=1024)
@@ -307,7 +323,7 @@ def bench_plan(repeats: int = 7) -> None:
         f" float32 {rates['default float32'] / base_rate:,.0f}x,"
         f" float64 {rates['default float64'] / base_rate:,.0f}x"
     )
-    print("targets: ≤ 20 ms per decision, ≥ 1,000× the baseline's candidates/s, compile ≤ 10 s")
+    print("targets: ≤ 10 ms per decision, ≥ 2,000× the baseline's candidates/s")
 
 
 SECTIONS["plan"] = bench_plan

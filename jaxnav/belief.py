@@ -47,6 +47,7 @@ __all__ = [
     "predict",
     "predict_within",
     "rollout",
+    "rollout_means",
     "rollout_pair",
     "update",
 ]
@@ -521,7 +522,25 @@ def rollout(
     >>> print(np.asarray(bs.cov[:, 1, 1], float).round(4))
     [0.03 0.15 0.45]
     """
-    return _rollout(b, us, dt, Q, model, noise, (R,))[0]
+    means, (cov,) = _rollout(b, us, dt, Q, model, noise, (R,))
+    return Belief(means, cov)
+
+
+def rollout_means(
+    b: Belief,
+    us: Float[ArrayLike, "N 2"] | Float[ArrayLike, "N P 3"],
+    dt: float | Float[ArrayLike, ""],
+    model: str = "arc",
+) -> Float[Array, "N 3"]:
+    """The means of :func:`rollout` alone, bit for bit (the same arithmetic, no covariance):
+    where a decision needs every candidate's end pose but the covariances of only a few.
+
+    >>> import jax.numpy as jnp
+    >>> b = Belief(jnp.zeros(3), 0.01 * jnp.eye(3))
+    >>> rollout_means(b, jnp.array([[1.0, 0.0]] * 3), 1.0)[:, 0].tolist()
+    [1.0, 2.0, 3.0]
+    """
+    return _rollout(b, us, dt, jnp.zeros((2, 2)), model, "additive", ())[0]
 
 
 def rollout_pair(
@@ -546,12 +565,14 @@ def rollout_pair(
     """
     if R is None:
         raise ValueError("R: rollout_pair needs the sensor noise covariance (3, 3), got None")
-    return _rollout(b, us, dt, Q, model, noise, (None, R))
+    means, (cov, updated) = _rollout(b, us, dt, Q, model, noise, (None, R))
+    return Belief(means, cov), Belief(means, updated)
 
 
-def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple) -> tuple[Belief, ...]:
+def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple):
     """The rollout of :func:`rollout` with one covariance track per entry of ``Rs`` (None: no
-    update; a (3, 3) R: the expected update each step), validated; one Belief per track."""
+    update; a (3, 3) R: the expected update each step), validated: the means (N, 3) and a
+    tuple of covariances (N, 3, 3), one per track."""
     dtype = _dtype(b)
     dynamics.check_model(model)
     dynamics.check_noise(noise)
@@ -611,7 +632,6 @@ def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple) -> tuple[B
     turn = jnp.sum(pieces[:, :, 1] * (pieces[:, :, 2] * dt), axis=1)
     means = jnp.concatenate([out[:, :2], (mean[2] + jnp.cumsum(turn))[:, None]], axis=1)
     entries = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
-    return tuple(
-        Belief(means, out[:, 2 + 6 * i + entries].reshape(us.shape[0], 3, 3))
-        for i in range(len(Rs))
+    return means, tuple(
+        out[:, 2 + 6 * i + entries].reshape(us.shape[0], 3, 3) for i in range(len(Rs))
     )

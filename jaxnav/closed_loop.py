@@ -226,13 +226,15 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history):
         )
         return init
 
-    def step(s: _State) -> _State:
+    def step(s: _State, running=True) -> _State:
+        """One step; ``running=False``: a finished episode of a batch, whose step is
+        discarded (its decision need not be searched for)."""
         key, kw, kv = jax.random.split(s.key, 3)
         if sampling:
             k_mppi = jax.random.fold_in(kw, _MPPI_STREAM)
             d, nominal = mppi.decide(k_mppi, s.b, s.nominal, scenario, config, table)
         else:
-            d, nominal = planner_lib.plan_core(s.b, scenario, config, table), s.nominal
+            d, nominal = planner_lib.plan_core(s.b, scenario, config, table, running), s.nominal
         status = d.status
         stop_here = (status == Status.AT_GOAL) | (
             stop_on_infeasible & (status == Status.NO_FEASIBLE)
@@ -357,7 +359,7 @@ def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible, ta
         running = _running(states)
         return jax.tree.map(
             lambda new, old: jnp.where(running.reshape((-1,) + (1,) * (old.ndim - 1)), new, old),
-            jax.vmap(step)(states),
+            jax.vmap(step)(states, running),
             states,
         )
 

@@ -99,7 +99,8 @@ class PlannerConfig:
 
     Static (a new value compiles a new program): ``horizon``, ``dt`` (it sets how many
     cost-to-go primitives a lattice tail's move takes), ``num_durations``, ``families``,
-    ``rule``, ``cost_to_go``, ``lattice``, ``risk_substeps``, ``risk_updates``, ``model``,
+    ``rule``, ``cost_to_go``, ``lattice``, ``risk_substeps``, ``risk_updates``,
+    ``risk_chunk``, ``model``,
     ``ellipse``, ``fallback``, and the refinement's steps and optimiser. Traced (changing
     them reuses the program): ``first_arc_span``, ``risk_budget``, ``risk_weight``,
     ``k_sigma`` and the refinement's numbers.
@@ -131,6 +132,11 @@ class PlannerConfig:
             way. ``False``: the open-loop prediction for every step, whose 3-σ ellipse at
             the horizon's end is about 1 m across at σ = 0.1, so that no decision passes a
             wall within 1 % (README: the measured effect).
+        risk_chunk: rule ``"chance"`` bounds the candidates in ascending progress, this many
+            at a time, and stops once the decision is settled (a feasible one found, the
+            next beyond its tie); ``None``: every candidate in one pass. Any value decides
+            the same, bit for bit; ``Decision.num_feasible`` counts the feasible candidates
+            among those bounded, so only ``None`` gives the full count.
         risk_weight: weight of the risk term of rule ``"risk"`` (world units).
         model: motion model of the prediction, ``"arc"`` (exact) or ``"euler"`` (paper).
         ellipse: reward ellipse, ``"diag"`` (paper) or ``"full"`` (Mahalanobis).
@@ -151,6 +157,7 @@ class PlannerConfig:
     risk_budget: float = 0.01
     risk_substeps: int = risk_lib.SUBSTEPS
     risk_updates: bool = True
+    risk_chunk: int | None = 256
     risk_weight: float = 1.0
     model: str = "arc"
     ellipse: str = "diag"
@@ -179,6 +186,10 @@ class PlannerConfig:
         check_choice("PlannerConfig", "model", self.model, dynamics.MODELS)
         check_choice("PlannerConfig", "ellipse", self.ellipse, reward_lib.ELLIPSE_VARIANTS)
         check_choice("PlannerConfig", "cost_to_go", self.cost_to_go, COSTS_TO_GO)
+        if self.risk_chunk is not None:
+            object.__setattr__(
+                self, "risk_chunk", check_int("PlannerConfig", "risk_chunk", self.risk_chunk)
+            )
         if not isinstance(self.lattice, ctg.Lattice):
             raise ValueError(
                 f"PlannerConfig.lattice must be a costtogo.Lattice, got {self.lattice!r}"

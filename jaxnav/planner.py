@@ -11,7 +11,9 @@ belief mean to the goal, predicts the N-step beliefs of all of them with
     is ≤ ``risk_budget`` and whose first step moves, the least ``progress``: the time driven
     within the horizon plus the cost-to-go from the predicted mean at the horizon's end
     (:func:`jaxnav.scoring.progress`: the lattice table's, or the Reeds-Shepp time); ties
-    to the lower risk. When none is within budget but standing still (braked) is, the
+    to the lower risk. The bound, most of a decision's cost, is taken in ascending
+    progress and only until the decision is settled (``risk_chunk``). When none is
+    within budget but standing still (braked) is, the
     status is ``WAIT`` and the decision is to stand still
     (the next update may make a way feasible); when not even that is, ``NO_FEASIBLE`` with
     the least risky candidate, or standing still if that is less risky still.
@@ -39,8 +41,11 @@ the collision bound of its controls, so that the rules compare on one scale.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
+from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxnav import belief as belief_lib
@@ -59,7 +64,16 @@ from jaxnav.config import (
     uses_table,
 )
 from jaxnav.scenarios import Scenario, check_scenario
-from jaxnav.scoring import Decision, Scores, horizon_risk, score, score_path
+from jaxnav.scoring import (
+    Decision,
+    Scores,
+    horizon_risk,
+    path_controls,
+    progress,
+    score,
+    score_controls,
+    score_path,
+)
 from jaxnav.status import Status
 
 __all__ = [
@@ -79,13 +93,25 @@ __all__ = [
 ]
 
 
+class _Picked(NamedTuple):
+    """What a decision reports of one sequence: its controls, beliefs, reward and risk."""
+
+    controls: Array
+    beliefs: Belief
+    reward: Array
+    risk: Array
+
+
+def _tie_limit(best: Float[Array, ""]) -> Float[Array, ""]:
+    """The largest value that ties with ``best`` to rounding (+inf when ``best`` is)."""
+    return best + 64 * jnp.finfo(best.dtype).eps * (1 + jnp.abs(best))
+
+
 def _lexmin(mask: Bool[Array, " C"], primary, secondary) -> Int[Array, ""]:
     """Index of the least ``primary`` among ``mask``, ties (to rounding) by ``secondary``."""
     inf = jnp.asarray(jnp.inf, primary.dtype)
     p = jnp.where(mask, primary, inf)
-    best = jnp.min(p)
-    tol = 64 * jnp.finfo(primary.dtype).eps * (1 + jnp.abs(best))
-    return jnp.argmin(jnp.where(mask & (p <= best + tol), secondary, inf))
+    return jnp.argmin(jnp.where(mask & (p <= _tie_limit(jnp.min(p))), secondary, inf))
 
 
 def _select_sequential(feasible, s: Scores, offsets) -> Int[Array, ""]:
@@ -149,44 +175,127 @@ def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
     return jnp.sum(jnp.abs(us[:, 0, :, 0]) * us[:, 0, :, 2], axis=-1) > 0
 
 
-def _select_chance(cs: cand.Candidates, s: Scores, stop_risk, config: PlannerConfig):
-    """Rule "chance": (index, feasible mask, any feasible, stop instead of the index, wait)."""
-    usable = cs.valid & _moves_first(s.controls)
-    feasible = usable & (s.risk <= config.risk_budget)
+def _select_chance(usable, risk, progress, stop_risk, config: PlannerConfig):
+    """Rule "chance" among the ``usable`` candidates (valid, first step moving), given their
+    ``risk`` (+inf where not bounded) and ``progress``: (index, feasible mask, any feasible,
+    stop instead of the index, wait)."""
+    feasible = usable & (risk <= config.risk_budget)
     any_feasible = jnp.any(feasible)
-    safest = _lexmin(usable, s.risk, s.progress)
-    index = jnp.where(any_feasible, _lexmin(feasible, s.progress, s.risk), safest)
-    stop = ~any_feasible & ((stop_risk <= s.risk[safest]) | ~jnp.any(usable))
+    safest = _lexmin(usable, risk, progress)
+    index = jnp.where(any_feasible, _lexmin(feasible, progress, risk), safest)
+    stop = ~any_feasible & ((stop_risk <= risk[safest]) | ~jnp.any(usable))
     wait = ~any_feasible & (stop_risk <= config.risk_budget)
     return index, feasible, any_feasible, stop | wait, wait
 
 
+def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfig, table, settle):
+    """Rule "chance"'s scores, the collision bound taken in order of progress.
+
+    Every candidate's progress needs only its predicted end pose (the means, cheap); the
+    covariances, reward and bound (most of a decision's cost) are computed for standing
+    still and then the usable candidates in ascending progress, ``config.risk_chunk`` at a
+    time (None: all at once), until the decision is settled: a feasible
+    candidate is found and the next unbounded one is beyond its tie limit, or every
+    usable one is bounded, or ``settle`` (at the goal, or the decision unused). The
+    selection is then that of bounding everything, bit for bit (only ``num_feasible``
+    counts fewer); the bound stays +inf where it was not needed.
+
+    Returns the candidates' usable mask, risk, progress and controls, a function from a
+    candidate's index to its beliefs, reward and risk, and standing still's ``_Picked``.
+    """
+    paths = jax.tree.map(lambda a, z: jnp.concatenate([a, z[None]]), cs.path, _standstill(cs.path))
+    us = jax.vmap(lambda s, ell: path_controls(s, ell, scenario, config))(
+        paths.steer, paths.lengths
+    )
+    length = jnp.sum(jnp.abs(paths.lengths), axis=-1)
+    ends = jax.vmap(lambda u: belief_lib.rollout_means(b, u, config.dt, config.model)[-1])(us)
+    prog = jax.vmap(lambda ell, e: progress(ell, e, scenario, config, table))(length, ends)
+    n = prog.shape[0]  # the candidates, then standing still
+    usable = jnp.append(cs.valid & _moves_first(us[:-1]), False)
+    group = jnp.where(jnp.arange(n) == n - 1, 0, jnp.where(usable, 1, 2))
+    order = jnp.lexsort((prog, group))  # standing still, usable by progress, the rest
+    needed = 1 + jnp.sum(usable)
+    k = n if config.risk_chunk is None else min(config.risk_chunk, n)
+
+    def bound(u, ell):
+        s = score_controls(b, u, ell, scenario, config, True, table)
+        return s.beliefs, s.reward, s.risk
+
+    inf = jnp.asarray(jnp.inf, prog.dtype)
+    sorted_usable, sorted_prog = usable[order], prog[order]
+    shapes = jax.eval_shape(bound, us[0], length[0])[0]
+    beliefs = jax.tree.map(lambda a: jnp.zeros((n, *a.shape), a.dtype), shapes)
+    init = (jnp.zeros((), jnp.int32), (beliefs, jnp.zeros(n, prog.dtype), jnp.full((n,), inf)))
+
+    def settled(carry):
+        i, (_, _, risk) = carry
+        best = jnp.min(jnp.where(sorted_usable & (risk <= config.risk_budget), sorted_prog, inf))
+        upcoming = sorted_prog[jnp.minimum(i * k, n - 1)]
+        return (i * k >= needed) | (upcoming > _tie_limit(best)) | settle
+
+    def one_chunk(carry):
+        i, done = carry
+        start = jnp.minimum(i * k, n - k)  # the last chunk may repeat some: same values
+        rows = lax.dynamic_slice_in_dim(order, start, k)
+        new = jax.vmap(bound)(us[rows], length[rows])
+        return i + 1, jax.tree.map(
+            lambda a, b_: lax.dynamic_update_slice_in_dim(a, b_, start, 0), done, new
+        )
+
+    # at least one pass (standing still is always bounded)
+    _, (beliefs, reward, risk) = lax.while_loop(
+        lambda c: (c[0] == 0) | ~settled(c), one_chunk, init
+    )
+    position = jnp.zeros(n, jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+    risk_all = risk[position]
+
+    def picked_at(index):  # beliefs, reward and risk of candidate ``index``
+        p = position[index]
+        return jax.tree.map(lambda a: a[p], beliefs), reward[p], risk[p]
+
+    return (
+        usable[:-1],
+        risk_all[:-1],
+        prog[:-1],
+        us[:-1],
+        picked_at,
+        _Picked(us[-1], *picked_at(n - 1)),
+    )
+
+
 def plan_core(
-    b: Belief, scenario: Scenario, config: PlannerConfig, table: ctg.CostToGo | None = None
+    b: Belief,
+    scenario: Scenario,
+    config: PlannerConfig,
+    table: ctg.CostToGo | None = None,
+    used: bool | Bool[Array, ""] = True,
 ) -> Decision:
     """:func:`plan` without input validation or jit (for use inside other traced code).
 
     ``table`` is the cost-to-go when :func:`uses_table` (cast to the belief's dtype).
+    ``used=False`` (traced) says that the decision will be discarded (a finished episode
+    of a batch that still steps): rule "chance"'s search in progress order then stops
+    after its first pass, so that it does not hold up the others under vmap.
     """
     dtype = b.mean.dtype
     chance = config.rule == "chance"
     cs, reference = _candidates(b, scenario, config, table)
-    # Standing still is the path of zero lengths. Rule "chance" scores it as one more
-    # candidate (one program for both; its risk enters the selection); the reward rules,
-    # whose scoring is light, score it apart (appended, it made their decision 2x slower).
-    zero = _standstill(cs.path)
+    at_goal = jnp.sum((b.mean[:2] - scenario.goal[:2]) ** 2) <= scenario.goal_eps
     if chance:
-        paths = jax.tree.map(lambda a, z: jnp.concatenate([a, z[None]]), cs.path, zero)
-        s, still = _split_last(score(b, paths, scenario, config, True, table))
+        usable, risk, prog, us, picked_at, still = _score_chance(
+            b, cs, scenario, config, table, at_goal | ~jnp.asarray(used)
+        )
+        index, feasible, any_feasible, stop_fallback, wait = _select_chance(
+            usable, risk, prog, still.risk, config
+        )
+        picked = _Picked(us[index], *picked_at(index))
     else:
+        # Standing still is the path of zero lengths, scored apart (appended to the
+        # candidates, it made these rules' decision 2x slower).
+        zero = _standstill(cs.path)
         s = score(b, cs.path, scenario, config, False, table)
         still = score_path(b, zero.steer, zero.lengths, scenario, config, False, table)
-    stop_us, stop_bs = still.controls, still.beliefs
-    if chance:
-        index, feasible, any_feasible, stop_fallback, wait = _select_chance(
-            cs, s, still.risk, config
-        )
-    else:
+        still = _Picked(still.controls, still.beliefs, still.reward, still.risk)
         feasible = cs.valid & (s.reward >= 0)
         if config.rule == "sequential":
             index = _select_sequential(feasible, s, cs.offset)
@@ -204,13 +313,11 @@ def plan_core(
             index = jnp.where(any_feasible, index, fallback_index)
         stop_fallback = ~any_feasible & (config.fallback == "stop")
         wait = jnp.zeros((), bool)
-    pick = jax.tree.map(lambda a: a[index], (cs, s))
-    chosen, chosen_scores = pick
+        picked = jax.tree.map(lambda a: a[index], _Picked(s.controls, s.beliefs, s.reward, s.risk))
+    chosen = jax.tree.map(lambda a: a[index], cs)
     # Stand still when already at the goal, or when the fallback is to stop; the reported
     # beliefs, reward and risk are then those of standing still.
-    at_goal = jnp.sum((b.mean[:2] - scenario.goal[:2]) ** 2) <= scenario.goal_eps
     stop = at_goal | stop_fallback
-    stop_reward = still.reward
     is_reference = (
         (chosen.family == 0) & (chosen.offset == 0) & (chosen.path.word == reference.word)
     )
@@ -227,29 +334,26 @@ def plan_core(
             ),
         ),
     )
-    zero_path = jax.tree.map(jnp.zeros_like, chosen.path)
-
-    def choose(a, b_):
-        return jnp.where(stop, a, b_)
-
-    stop_risk, chosen_risk = still.risk, chosen_scores.risk
     if not chance:  # the reward rules score without risk: bound the two sequences needed
-        pair = jax.tree.map(lambda a, z: jnp.stack([a, z]), chosen_scores, still)
-        chosen_risk, stop_risk = jax.vmap(lambda us, bs: horizon_risk(b, us, bs, scenario, config))(
+        pair = jax.tree.map(lambda a, z: jnp.stack([a, z]), picked, still)
+        risks = jax.vmap(lambda us, bs: horizon_risk(b, us, bs, scenario, config))(
             pair.controls, pair.beliefs
         )
+        picked, still = picked._replace(risk=risks[0]), still._replace(risk=risks[1])
+    out = jax.tree.map(lambda a, b_: jnp.where(stop, a, b_), still, picked)
+    zero_path = jax.tree.map(jnp.zeros_like, chosen.path)
     decision = Decision(
-        controls=choose(stop_us, chosen_scores.controls),
-        path=jax.tree.map(choose, zero_path, chosen.path),
+        controls=out.controls,
+        path=jax.tree.map(lambda a, b_: jnp.where(stop, a, b_), zero_path, chosen.path),
         family=jnp.where(stop, -1, chosen.family),
-        first_arc=choose(jnp.zeros((), dtype), chosen.first_arc),
-        reward=choose(stop_reward, chosen_scores.reward),
-        beliefs=jax.tree.map(choose, stop_bs, chosen_scores.beliefs),
+        first_arc=jnp.where(stop, jnp.zeros((), dtype), chosen.first_arc),
+        reward=out.reward,
+        beliefs=out.beliefs,
         num_feasible=jnp.sum(feasible).astype(jnp.int32),
         status=status.astype(jnp.int32),
         reference=reference,
         reference_first_arc=jnp.abs(reference.lengths[0]) / scenario.v_max,
-        risk=choose(stop_risk, chosen_risk),
+        risk=out.risk,
     )
     if config.refine is not None:
         decision = refine_lib.refine_decision(b, scenario, decision, config, table)

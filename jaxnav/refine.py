@@ -419,7 +419,11 @@ def refine_decision(
         ),
         risk=decision.risk,
         progress=scoring.progress(
-            jnp.sum(jnp.abs(decision.path.lengths)), decision.beliefs, scenario, config, table
+            jnp.sum(jnp.abs(decision.path.lengths)),
+            decision.beliefs.mean[-1],
+            scenario,
+            config,
+            table,
         ),
     )
     out = _refine(b, scenario, decision.path, config, base, table)

@@ -26,10 +26,12 @@ __all__ = [
     "Decision",
     "Scores",
     "horizon_risk",
+    "path_controls",
     "predict",
     "progress",
     "reward_params",
     "score",
+    "score_controls",
     "score_path",
 ]
 
@@ -46,7 +48,7 @@ class Decision(NamedTuple):
         reward: reward (13) of the returned controls.
         beliefs: the N predicted beliefs of the returned controls.
         num_feasible: number of feasible candidates (reward ≥ 0; rule "chance": moving,
-            risk ≤ budget).
+            risk ≤ budget, among those bounded: all of them under ``risk_chunk=None``).
         status: a :class:`jaxnav.status.Status` code.
         reference: the Reeds-Shepp optimum from the mean (the paper's planner path).
         reference_first_arc: its first-arc duration, seconds.
@@ -98,7 +100,7 @@ class Scores(NamedTuple):
     progress: Float[Array, " C"]
 
 
-def _controls(steer, lengths, scenario: Scenario, config: PlannerConfig):
+def path_controls(steer, lengths, scenario: Scenario, config: PlannerConfig):
     """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` over the horizon."""
     r = scenario.turning_radius
     return rs.controls((steer, lengths), r, scenario.v_max, config.dt, config.horizon)
@@ -106,7 +108,7 @@ def _controls(steer, lengths, scenario: Scenario, config: PlannerConfig):
 
 def predict(b: Belief, steer, lengths, scenario: Scenario, config: PlannerConfig):
     """Controls ``(N, P, 3)`` of ONE path ``(steer, lengths)`` and its N predicted beliefs."""
-    us = _controls(steer, lengths, scenario, config)
+    us = path_controls(steer, lengths, scenario, config)
     return us, belief_lib.rollout(b, us, config.dt, scenario.Q, config.model, scenario.noise_model)
 
 
@@ -129,11 +131,12 @@ def horizon_risk(
     )
 
 
-def progress(length, bs: Belief, scenario: Scenario, config: PlannerConfig, table=None):
+def progress(length, end, scenario: Scenario, config: PlannerConfig, table=None):
     """Time driven within the horizon plus the cost-to-go from its end, seconds.
 
-    The cost-to-go is ``table``'s (:func:`jaxnav.costtogo.lookup`) for rule ``"chance"``
-    with ``cost_to_go="lattice"``, else the Reeds-Shepp time to the goal pose.
+    ``length`` is the path's length and ``end`` (3,) the predicted mean at the horizon's
+    end. The cost-to-go is ``table``'s (:func:`jaxnav.costtogo.lookup`) for rule
+    ``"chance"`` with ``cost_to_go="lattice"``, else the Reeds-Shepp time to the goal pose.
     """
     horizon_time = config.horizon * config.dt
     driven = jnp.minimum(length / scenario.v_max, horizon_time)
@@ -142,8 +145,8 @@ def progress(length, bs: Belief, scenario: Scenario, config: PlannerConfig, tabl
             raise ValueError(
                 'cost_to_go="lattice" needs the cost-to-go table (jaxnav.planner.resolve_table)'
             )
-        return driven + ctg.lookup(table, bs.mean[-1])
-    rest = rs.distance(bs.mean[-1], scenario.goal, scenario.turning_radius)
+        return driven + ctg.lookup(table, end)
+    rest = rs.distance(end, scenario.goal, scenario.turning_radius)
     return driven + rest / scenario.v_max
 
 
@@ -161,20 +164,33 @@ def score_path(
     ``with_risk=False`` (static) leaves ``risk`` and ``progress`` at 0 (the reward rules
     select without them); ``table`` is the cost-to-go of ``progress`` (``cost_to_go="lattice"``).
     """
+    us = path_controls(steer, lengths, scenario, config)
+    return score_controls(b, us, jnp.sum(jnp.abs(lengths)), scenario, config, with_risk, table)
+
+
+def score_controls(
+    b: Belief,
+    us: Float[Array, "N P 3"],
+    length: Float[Array, ""],
+    scenario: Scenario,
+    config: PlannerConfig,
+    with_risk: bool = True,
+    table: ctg.CostToGo | None = None,
+) -> Scores:
+    """:func:`score_path` of a path already turned into its controls ``us`` (its length
+    ``length``)."""
     params = reward_params(scenario, config.k_sigma)
+    args = (config.dt, scenario.Q, config.model, scenario.noise_model)
     if with_risk and config.risk_updates:  # one scan for both covariances
-        us = _controls(steer, lengths, scenario, config)
-        args = (config.dt, scenario.Q, config.model, scenario.noise_model, scenario.R)
-        bs, updated = belief_lib.rollout_pair(b, us, *args)
+        bs, updated = belief_lib.rollout_pair(b, us, *args, scenario.R)
     else:
-        (us, bs), updated = predict(b, steer, lengths, scenario, config), None
+        bs, updated = belief_lib.rollout(b, us, *args), None
     value = reward_lib.reward(bs.mean, bs.cov, params, config.ellipse)
     margin = reward_lib.obstacle_margin(bs.mean, bs.cov, params, config.ellipse)
     dist = jnp.linalg.norm(bs.mean[-1, :2] - scenario.goal[:2])
-    length = jnp.sum(jnp.abs(lengths))
     if with_risk:
         risk = horizon_risk(b, us, bs, scenario, config, updated)
-        prog = progress(length, bs, scenario, config, table)
+        prog = progress(length, bs.mean[-1], scenario, config, table)
     else:
         risk = prog = jnp.zeros((), value.dtype)
     return Scores(us, bs, value, dist, length, margin, risk, prog)

@@ -57,17 +57,57 @@ def test_chance_picks_the_least_progress_within_budget_brute_force():
     progress = np.asarray(jnp.minimum(length, 3.0) + rest)
     moves = np.asarray(jnp.sum(jnp.abs(sc.controls[:, 0, :, 0]) * sc.controls[:, 0, :, 2], 1) > 0)
     feasible = np.asarray(cs.valid) & moves & (np.asarray(bound) <= CHANCE.risk_budget)
-    assert feasible.sum() == int(d.num_feasible) > 0
+    # the search in progress order bounds a prefix of them (the full count: test below)
+    assert 0 < int(d.num_feasible) <= feasible.sum()
     assert int(d.status) in (Status.REFERENCE, Status.MODIFIED)
     assert float(d.risk) <= CHANCE.risk_budget
     best = progress[feasible].min()
     tied = feasible & (progress <= best + 1e-9)  # equal paths from two families: lower risk
     np.testing.assert_allclose(float(d.risk), np.asarray(bound)[tied].min(), rtol=1e-9)
     np.testing.assert_allclose(
-        float(scoring.progress(jnp.sum(jnp.abs(d.path.lengths)), d.beliefs, s, CHANCE)),
+        float(scoring.progress(jnp.sum(jnp.abs(d.path.lengths)), d.beliefs.mean[-1], s, CHANCE)),
         progress[feasible].min(),
         rtol=1e-9,
     )
+
+
+def test_the_search_in_progress_order_decides_as_bounding_every_candidate():
+    """Bounds taken 32 at a time in progress order against every bound in one pass: the
+    same decision bit for bit, on worlds whose first feasible candidate in progress order
+    lies in the first pass and several passes on; ``num_feasible`` counts those bounded,
+    and in one pass equals the count over every candidate's own bound."""
+    passes = dataclasses.replace(CHANCE, risk_chunk=32)
+    full = dataclasses.replace(CHANCE, risk_chunk=None)
+    ranks = []
+    for points, sigma in (
+        ([[2.0, 2.0]], 0.1),  # off the way
+        (wall_at(1.0), 0.1),
+    ):
+        s = world(points, goal=(4.0, 0.0, 0.0), sigma=sigma)
+        ordered, every = planner.plan(s.belief, s, passes), planner.plan(s.belief, s, full)
+        for field in scoring.Decision._fields:
+            if field != "num_feasible":
+                for a, b in zip(
+                    jax.tree.leaves(getattr(ordered, field)),
+                    jax.tree.leaves(getattr(every, field)),
+                    strict=True,
+                ):
+                    np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=field)
+        cs, sc = planner.evaluate(s.belief, s, CHANCE)
+        usable = np.asarray(cs.valid) & np.asarray(planner._moves_first(sc.controls))
+        feasible = usable & (np.asarray(sc.risk) <= CHANCE.risk_budget)
+        assert int(every.num_feasible) == feasible.sum() > 0
+        assert 0 < int(ordered.num_feasible) < feasible.sum()
+        by_progress = np.argsort(np.where(usable, np.asarray(sc.progress), np.inf), kind="stable")
+        ranks.append(np.flatnonzero(feasible[by_progress])[0])
+    # the first pass holds standing still and 31 candidates
+    assert min(ranks) < 31 and max(ranks) > 3 * 32
+
+
+def test_a_bad_risk_chunk_is_refused():
+    for bad in (0, -4, 2.5, True):
+        with pytest.raises(ValueError, match="risk_chunk"):
+            PlannerConfig(risk_chunk=bad)
 
 
 @pytest.mark.parametrize("config", [CHANCE, PAPER, SEQUENTIAL], ids=lambda c: c.rule)
@@ -135,7 +175,7 @@ def test_a_larger_budget_never_makes_less_progress():
         assert float(d.risk) <= budget or int(d.status) == Status.NO_FEASIBLE
         if int(d.status) != Status.NO_FEASIBLE:
             length = jnp.sum(jnp.abs(d.path.lengths))
-            progress.append(float(scoring.progress(length, d.beliefs, s, CHANCE)))
+            progress.append(float(scoring.progress(length, d.beliefs.mean[-1], s, CHANCE)))
     assert progress and all(b <= a + 1e-9 for a, b in itertools.pairwise(progress))
 
 

@@ -136,33 +136,22 @@ def test_expected_update_rollout_keeps_the_means_and_shrinks_the_covariances():
         jaxnav.belief.rollout(s.belief, us, 1.0, s.Q, R=jnp.eye(2))
 
 
-def _scores(risk, progress):
-    c = len(risk)
-    moving = jnp.zeros((c, 3, 7, 3)).at[:, :, 0, 0].set(1.0).at[:, :, 0, 2].set(1.0)
-    zeros = jnp.zeros(c)
-    risk, progress = jnp.asarray(risk), jnp.asarray(progress)
-    return scoring.Scores(moving, None, zeros, zeros, zeros, zeros, risk, progress)
-
-
-def _candidates(c):
-    index = jnp.zeros(c, jnp.int32)
-    return cand.Candidates(None, index, jnp.zeros(c), index, jnp.ones(c, bool))
+def _select(risk, progress, stop_risk):
+    usable = jnp.ones(len(risk), bool)
+    return planner._select_chance(
+        usable, jnp.asarray(risk), jnp.asarray(progress), jnp.asarray(stop_risk), SMALL
+    )
 
 
 def test_wait_when_nothing_moving_is_within_budget_but_standing_still_is():
-    risky = _scores([0.2, 0.05, 0.3], [3.0, 4.0, 2.0])
-    _, _, any_feasible, stop, wait = planner._select_chance(
-        _candidates(3), risky, jnp.asarray(0.001), SMALL
-    )
+    risky = ([0.2, 0.05, 0.3], [3.0, 4.0, 2.0])
+    _, _, any_feasible, stop, wait = _select(*risky, 0.001)
     assert not bool(any_feasible) and bool(stop) and bool(wait)
     # standing still over budget too: NO_FEASIBLE with the safest move (less risky than stopping)
-    _, _, _, stop, wait = planner._select_chance(_candidates(3), risky, jnp.asarray(0.5), SMALL)
+    _, _, _, stop, wait = _select(*risky, 0.5)
     assert not bool(stop) and not bool(wait)
     # a feasible move: no wait
-    ok = _scores([0.2, 0.005, 0.3], [3.0, 4.0, 2.0])
-    index, _, any_feasible, stop, wait = planner._select_chance(
-        _candidates(3), ok, jnp.asarray(0.001), SMALL
-    )
+    index, _, any_feasible, stop, wait = _select([0.2, 0.005, 0.3], [3.0, 4.0, 2.0], 0.001)
     assert bool(any_feasible) and int(index) == 1 and not bool(stop) and not bool(wait)
 
 
