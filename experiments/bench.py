@@ -5,11 +5,16 @@ Usage::
 
     python experiments/bench.py                 # every section
     python experiments/bench.py belief          # one or more named sections
+    python experiments/bench.py plan --markdown bench.md   # the table as Markdown too
+
+Every section prints its details and adds rows to one table (:func:`report`), printed at
+the end as Markdown with the machine and the versions (and written to ``--markdown``).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import time
@@ -39,6 +44,29 @@ def compile_seconds(jitted, *args) -> float:
 
 
 SECTIONS: dict[str, Callable[[], None]] = {}
+ROWS: list[tuple[str, str, str, str, str]] = []
+
+
+def report(section: str, what: str, value: str, baseline: str = "–", ratio: str = "–") -> None:
+    """One row of the performance table: what was timed, jaxnav's figure, the baseline's
+    figure in the same run, and the ratio (with its target where there is one)."""
+    ROWS.append((section, what, value, baseline, ratio))
+
+
+def markdown_table() -> str:
+    """The rows so far as a Markdown table, headed by the machine and the versions."""
+    import numpy as np
+
+    lines = [
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs;"
+        f" Python {platform.python_version()}, JAX {jax.__version__}, NumPy {np.__version__};"
+        f" devices {[str(d) for d in jax.devices()]}.",
+        "",
+        "| section | what | jaxnav | baseline in the same run | ratio |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    lines += ["| " + " | ".join(row) + " |" for row in ROWS]
+    return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------------------------------
@@ -62,6 +90,12 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
     t_c = compile_seconds(shortest, starts)
     t_r = median_seconds(lambda: shortest(starts), repeats)
     print(f"rs.shortest x{poses}: compile {t_c:.2f} s (target ≤ 1.5 s), run {t_r * 1e3:.2f} ms")
+    report(
+        "compile",
+        f"`rs.shortest` vmapped over {poses:,} poses, float32",
+        f"{t_c:.1f} s (run {t_r * 1e3:.1f} ms)",
+        ratio="target ≤ 1.5 s",
+    )
 
     s = jaxnav.scenarios.load("paper-fig4a").astype(jnp.float32)
     config = jaxnav.PlannerConfig()
@@ -70,6 +104,12 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
     jaxnav.plan(s.belief, s, config)
     t_r = median_seconds(lambda: jaxnav.plan(s.belief, s, config), repeats)
     print(f"plan (default): compile {t_c:.2f} s (target ≤ 4 s), run {t_r * 1e3:.1f} ms")
+    report(
+        "compile",
+        "default `plan`, paper-fig4a, float32",
+        f"{t_c:.1f} s (run {t_r * 1e3:.1f} ms)",
+        ratio="target ≤ 4 s",
+    )
 
     table = planner.resolve_table(s, config, None, jnp.float32)
     key = jax.random.key(0)
@@ -83,6 +123,12 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
     print(
         f"simulate (default, {max_steps} steps): compile {t_c:.2f} s (target ≤ 8 s),"
         f" run {t_r:.2f} s"
+    )
+    report(
+        "compile",
+        f"`simulate`, default config, {max_steps} steps, float32",
+        f"{t_c:.1f} s (run {t_r:.2f} s)",
+        ratio="target ≤ 8 s",
     )
 
 
@@ -199,6 +245,13 @@ def bench_belief(n_candidates: int = 49_152, horizon: int = 10, repeats: int = 7
             f" {steps / t_mat / 1e6:9.1f} M/s {steps / t_cf / 1e6:9.1f} M/s"
             f" {t_mat / t_jax:6.1f}× {t_cf / t_jax:6.1f}×  {t_compile:.2f} s"
         )
+        report(
+            "belief",
+            f"batched EKF rollout, {B:,} candidates × {N} steps, {np.dtype(dtype).name}",
+            f"{steps / t_jax / 1e6:.1f} M belief-steps/s",
+            f"batched-matmul NumPy {steps / t_mat / 1e6:.1f} M/s",
+            f"{t_mat / t_jax:.1f}×" + (" (target ≥ 40 M/s, ≥ 10×)" if dtype == np.float32 else ""),
+        )
     pieces0 = rng.uniform(size=(B, N, 6, 3))
     pieces0[..., 0] = rng.choice([-1.0, 1.0], pieces0.shape[:3])
     pieces0[..., 1] = rng.choice([-1.0, 0.0, 1.0], pieces0.shape[:3])
@@ -263,6 +316,14 @@ def bench_plan(repeats: int = 7) -> None:
         count = planner.num_candidates(config)
         key = f"{label} {jnp.dtype(dtype).name}"
         rates[key], times[key] = count / t, t
+        if label == "default":
+            report(
+                "plan",
+                f"one decision, default config ({count:,} candidates), paper-fig4b σ 0.2,"
+                f" {key.split()[-1]}",
+                f"{t * 1e3:.1f} ms; compile {t_compile:.0f} s",
+                ratio="target ≤ 10 ms" if dtype == jnp.float32 else "–",
+            )
         print(
             f"{key:>22}: {t * 1e3:7.1f} ms per decision, {count:,} candidates,"
             f" {count / t / 1e6:6.2f} M candidates/s, compile {t_compile:.1f} s"
@@ -276,6 +337,21 @@ def bench_plan(repeats: int = 7) -> None:
     print(f"default / former default (paper, G = 1024) decision time: {ratio:.2f}x")
     ratio = times["default, bound all float32"] / times["default float32"]
     print(f"bounding every candidate / in progress order (the default): {ratio:.2f}x")
+    report(
+        "plan",
+        "the same, the collision bound in order of progress (default) against all bounded",
+        f"{times['default float32'] * 1e3:.1f} ms",
+        f"`risk_chunk=None`: {times['default, bound all float32'] * 1e3:.1f} ms",
+        f"{ratio:.1f}× faster",
+    )
+    ratio = times["default float32"] / times["paper G=128 float32"]
+    report(
+        "plan",
+        "the same against the paper's rule on the same candidates",
+        f"{times['default float32'] * 1e3:.1f} ms",
+        f"rule `paper`: {times['paper G=128 float32'] * 1e3:.1f} ms",
+        f"{ratio:.2f}× (target ≤ 2×)",
+    )
     # The first decision is one state; the states of a closed-loop episode (paper-fig4b
     # at σ 0.2, seed 0) show the spread: near obstacles the search takes more passes.
     s32 = s.astype(jnp.float32)
@@ -289,6 +365,14 @@ def bench_plan(repeats: int = 7) -> None:
             f"{label:>22}: over the {len(states)} decisions of an episode: median"
             f" {statistics.median(per) * 1e3:.1f} ms, max {max(per) * 1e3:.1f} ms"
         )
+    ratio = times["episode default, bound all"] / times["episode default"]
+    report(
+        "plan",
+        f"the {len(states)} decisions of one closed-loop episode (median), float32",
+        f"{times['episode default'] * 1e3:.1f} ms",
+        f"all bounded: {times['episode default, bound all'] * 1e3:.1f} ms",
+        f"{ratio:.1f}× faster",
+    )
     # The sampling baseline with the same cost-to-go table (built once, outside the timing).
     for rollouts in (256, 1024):
         config = mppi.MPPIConfig(rollouts=rollouts)
@@ -306,6 +390,13 @@ def bench_plan(repeats: int = 7) -> None:
     for rollouts in (256, 1024):
         ratio = times["default float32"] / times[f"mppi {rollouts}"]
         print(f"default / MPPI ({rollouts:,} rollouts) decision time: {ratio:.2f}x (target: ≤ 1x)")
+        report(
+            "plan",
+            f"the default decision against MPPI, {rollouts:,} rollouts, same cost-to-go",
+            f"{times['default float32'] * 1e3:.1f} ms",
+            f"MPPI: {times[f'mppi {rollouts}'] * 1e3:.1f} ms",
+            f"{ratio:.2f}× (target ≤ 1×)",
+        )
     # The baseline scores candidates one by one until Algorithm 1 stops. Warm up its one
     # Reeds-Shepp call, then time decisions whose search is long (larger uncertainty).
     config = jaxnav.PlannerConfig(rule="sequential", num_durations=1024)
@@ -324,6 +415,13 @@ def bench_plan(repeats: int = 7) -> None:
         f" float64 {rates['default float64'] / base_rate:,.0f}x"
     )
     print("targets: ≤ 10 ms per decision, ≥ 2,000× the baseline's candidates/s")
+    report(
+        "plan",
+        "candidates considered per second, default, float32",
+        f"{rates['default float32'] / 1e6:.2f} M/s",
+        f"sequential NumPy Algorithm 1: {base_rate:,.0f}/s",
+        f"{rates['default float32'] / base_rate:,.0f}× (target ≥ 2,000×)",
+    )
 
 
 SECTIONS["plan"] = bench_plan
@@ -334,15 +432,19 @@ SECTIONS["plan"] = bench_plan
 
 
 def bench_simulate(max_steps: int = 30) -> None:
-    """Episodes and decisions per second of ``simulate_many`` on ``paper-fig4a``,
-    compilation timed apart: 1,000 episodes with the paper's Algorithm 1
+    """Episodes and decisions per second of ``simulate_many`` on ``paper-fig4a`` in
+    float32, compilation timed apart: 1,000 episodes with the paper's Algorithm 1
     (``rule="sequential"``, 1,024 candidates per decision), and 200 at the default config
-    (rule ``"chance"``, 6,912 candidates per decision and their collision bounds; the rate
-    is per decision, so 200 measure it), with the time 1,000 would take."""
+    (rule ``"chance"``, 7,680 candidates per decision, bounded in order of progress; the
+    rate is per decision, so 200 measure it), with the time 1,000 would take; and the peak
+    memory XLA plans for 1,000 episodes at the default config (arguments, outputs and
+    temporaries of the compiled program)."""
+    import jax.numpy as jnp
+
     import jaxnav
     from jaxnav import closed_loop, planner
 
-    s = jaxnav.scenarios.load("paper-fig4a")
+    s = jaxnav.scenarios.load("paper-fig4a").astype(jnp.float32)
     for label, config, episodes in (
         ("sequential", jaxnav.PlannerConfig(rule="sequential", num_durations=1024), 1000),
         ("default", jaxnav.PlannerConfig(), 200),
@@ -359,11 +461,32 @@ def bench_simulate(max_steps: int = 30) -> None:
         t = time.perf_counter() - t0
         decisions = int(eps.metrics.steps.sum()) + episodes  # each episode's last decision
         print(
-            f"{label:>10}: {episodes} episodes (float64) in {t:.1f} s after a {t_compile:.1f} s"
+            f"{label:>10}: {episodes} episodes (float32) in {t:.1f} s after a {t_compile:.1f} s"
             f" compile: {episodes / t:.1f} episodes/s, {decisions / t:.0f} decisions/s;"
             f" 1,000 episodes ≈ {1000 * t / episodes:.0f} s"
         )
-    print("target: 1,000 episodes in ≤ 30 s after compilation (at the default config)")
+        report(
+            "simulate",
+            f"`simulate_many`, {episodes} episodes of paper-fig4a, {label} config, float32",
+            f"{decisions / t:.0f} decisions/s (1,000 episodes ≈ {1000 * t / episodes:.0f} s)",
+            ratio="target ≥ 200 decisions/s" if label == "default" else "–",
+        )
+    keys = jax.random.split(jax.random.key(0), 1000)
+    config = jaxnav.PlannerConfig()
+    table = planner.resolve_table(s, config, None, s.start.dtype)
+    args = (keys, s.traced(), config, max_steps, True, table, closed_loop._history_size(max_steps))
+    memory = closed_loop._simulate_many_jit.lower(*args).compile().memory_analysis()
+    peak = sum(
+        getattr(memory, f"{part}_size_in_bytes", 0) for part in ("argument", "output", "temp")
+    )
+    print(f"peak memory of simulate_many over 1,000 episodes (default): {peak / 2**30:.2f} GiB")
+    report(
+        "simulate",
+        "peak memory of `simulate_many`, 1,000 episodes, default config, float32",
+        f"{peak / 2**30:.2f} GiB",
+        ratio="target ≤ 4 GiB",
+    )
+    print("target: 1,000 episodes in ≤ 60 s after compilation (at the default config)")
 
 
 SECTIONS["simulate"] = bench_simulate
@@ -409,6 +532,12 @@ def bench_costtogo(obstacles: int = 400, repeats: int = 3) -> None:
             f"cell {table.cell:.2f}, {h} headings: {nx} x {ny} x {h} = {nx * ny * h:,} poses,"
             f" {int(table.sweeps)} sweeps, build {t:.2f} s ({first:.1f} s with compile),"
             f" table {table_mib:.1f} MiB, build temporaries {temp_mib:.0f} MiB"
+        )
+        report(
+            "costtogo",
+            f"table of a 20 m map, {obstacles} points, cell {table.cell:.2f}, {h} headings",
+            f"{t:.2f} s ({int(table.sweeps)} sweeps), table {table_mib:.1f} MiB,"
+            f" temporaries {temp_mib:.0f} MiB",
         )
 
 
@@ -498,6 +627,14 @@ def bench_reeds_shepp(batch: int = 100_000, ompl_pairs: int = 20_000, repeats: i
     )
     f32, f64 = rates[jnp.float32] / ompl_rate, rates[jnp.float64] / ompl_rate
     print(f"ratio jaxnav / OMPL: float32 {f32:,.1f}x, float64 {f64:,.1f}x")
+    for dtype, ratio, target in ((jnp.float32, f32, 10), (jnp.float64, f64, 5)):
+        report(
+            "reeds_shepp",
+            f"`distance`, {batch:,} pose pairs, {jnp.dtype(dtype).name}",
+            f"{rates[dtype] / 1e6:.1f} M paths/s",
+            f"OMPL loop {ompl_rate / 1e6:.2f} M paths/s",
+            f"{ratio:,.1f}× (target ≥ {target}×)",
+        )
     print("targets: float32 ≥ 10x, float64 ≥ 5x OMPL; compile ≤ 5 s")
 
 
@@ -560,6 +697,13 @@ def bench_sweep(seeds: int = 100, chunk: int = 10, max_steps: int = 30, tasks: i
             f"{cpu_here / t_here:.2f} cores busy), 2 Dask workers {t_there:.1f} s "
             f"({episodes / t_there:.1f} episodes/s): {t_here / t_there:.2f}x"
         )
+        report(
+            "sweep",
+            f"{episodes} episodes, 2 Dask workers, {when}",
+            f"{t_there:.1f} s",
+            f"in-process {t_here:.1f} s ({cpu_here / t_here:.2f} cores busy)",
+            f"{t_here / t_there:.2f}×",
+        )
     print(
         f"overhead per task on the cluster: {per_task * 1e3:.2f} ms over {tasks} empty tasks, "
         f"{round_trip * 1e3:.2f} ms for one round trip; rows byte-identical: yes"
@@ -597,6 +741,13 @@ def bench_cache() -> None:
         f"jaxnav demo: first process {times[0]:.1f} s (empty cache), second {times[1]:.1f} s "
         f"({entries} cached programs): {times[0] / times[1]:.1f}x; target: a few seconds"
     )
+    report(
+        "cache",
+        "`jaxnav demo`, second process (programs in the persistent cache)",
+        f"{times[1]:.1f} s",
+        f"first process, empty cache: {times[0]:.1f} s",
+        f"{times[0] / times[1]:.1f}×",
+    )
 
 
 SECTIONS["cache"] = bench_cache
@@ -605,6 +756,7 @@ SECTIONS["cache"] = bench_cache
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sections", nargs="*", help=f"any of {sorted(SECTIONS)}; default: all")
+    parser.add_argument("--markdown", metavar="PATH", help="also write the table there")
     args = parser.parse_args(argv)
     unknown = set(args.sections) - set(SECTIONS)
     if unknown:
@@ -616,6 +768,11 @@ def main(argv: list[str] | None = None) -> None:
     for name in args.sections or SECTIONS:
         print(f"\n== {name} ==")
         SECTIONS[name]()
+    table = markdown_table()
+    print("\n" + table, end="")
+    if args.markdown:
+        with open(args.markdown, "w", encoding="utf-8") as f:
+            f.write(table)
 
 
 if __name__ == "__main__":

@@ -1,17 +1,18 @@
 """Decision quality and cost against the candidate count G (issue 14, item 2).
 
 The default config at G first-arc durations per word and family (``num_durations``), in
-closed loop on every bundled world but paper-fig2 (its wall is the paper's; fig4a, fig4b
-and fig5 are the same worlds with their obstacles), and the time of one decision from
-each world's start belief. The episodes are a sweep (``jaxnav.sweep.run``, one variant
-per G), so an interrupted run resumes where it stopped.
+closed loop on every bundled world but paper-fig2 (fig4a, fig4b and fig5 are the paper's
+worlds with their obstacles), and the time of one decision (the compiled program alone,
+float32) over the states of one episode. The episodes are a sweep (``jaxnav.sweep.run``,
+one variant per G), so an interrupted run resumes where it stopped.
 
 Usage::
 
     python experiments/candidate_curve.py --out experiments/figures/candidates --seeds 40
 
-writes ``curve.csv`` (per G: episodes, success and collision with Wilson 95 % bounds,
-median decision time in ms) and ``curve.png`` beside the sweep folder.
+writes ``curve.csv`` (per G: episodes, success and collision with Wilson 95 % bounds, the
+mean time to the goal, the median decision time in ms) and ``curve.png`` beside the sweep
+folder.
 """
 
 from __future__ import annotations
@@ -33,29 +34,33 @@ WORLDS = (
     "clutter",
 )
 DURATIONS = (16, 32, 64, 128)
+TIMED = "paper-fig4b"  # the world of bench.py plan
 
 
-def decision_ms(config, worlds, sigma: float, repeats: int = 5) -> float:
-    """Median over ``worlds`` of the median time of one decision from the start belief."""
+def decision_ms(config, sigma: float, repeats: int = 3) -> float:
+    """Median time of one float32 decision over the states of a closed-loop episode of
+    :data:`TIMED` (seed 0), in ms."""
     import jax
+    import jax.numpy as jnp
 
     import jaxnav
+    from jaxnav import planner
 
-    per = []
-    for name in worlds:
-        s = jaxnav.scenarios.load(name).with_uncertainty(sigma)
-        jax.block_until_ready(jaxnav.plan(s.belief, s, config))  # compile, build the table
-        runs = []
+    s = jaxnav.scenarios.load(TIMED).with_uncertainty(sigma).astype(jnp.float32)
+    episode = jaxnav.simulate(jax.random.key(0), s, config)
+    runs = []
+    for k in range(int(episode.metrics.steps)):
+        args = planner._boundary(jaxnav.belief.Belief(episode.means[k], episode.covs[k]), s, config)
         for _ in range(repeats):
             t0 = time.perf_counter()
-            jax.block_until_ready(jaxnav.plan(s.belief, s, config))
+            jax.block_until_ready(planner._plan_jit(*args))
             runs.append(time.perf_counter() - t0)
-        per.append(statistics.median(runs))
-    return 1e3 * statistics.median(per)
+    return 1e3 * statistics.median(runs)
 
 
 def curve(rows, durations, times_ms) -> list[dict]:
-    """Per G, pooled over worlds: episodes, success and collision rates with Wilson bounds."""
+    """Per G, pooled over worlds: episodes, success and collision rates with Wilson bounds,
+    and the mean time to the goal of the successful episodes (with its 95 % half-width)."""
     from jaxnav import sweep
 
     out = []
@@ -66,6 +71,8 @@ def curve(rows, durations, times_ms) -> list[dict]:
             k = sum(bool(r[rate]) for r in group)
             entry[rate] = k / len(group)
             entry[f"{rate}_lo"], entry[f"{rate}_hi"] = sweep.wilson_interval(k, len(group))
+        time, half = sweep.mean_interval([r["time"] for r in group if r["success"]])
+        entry["time"], entry["time_ci"] = time, half
         out.append(entry)
     return out
 
@@ -97,10 +104,11 @@ def main(argv: list[str] | None = None) -> None:
         seeds=args.seeds,
         chunk=min(args.seeds, 20),
     )
-    times_ms = {g: decision_ms(variants[f"G={g}"], args.worlds, args.sigma) for g in args.durations}
+    times_ms = {g: decision_ms(variants[f"G={g}"], args.sigma) for g in args.durations}
     table = curve(rows, args.durations, times_ms)
     columns = list(table[0])
-    lines = [",".join(columns)] + [",".join(f"{e[c]:.6g}" for c in columns) for e in table]
+    lines = [",".join(columns)]
+    lines += [",".join("" if e[c] is None else f"{e[c]:.6g}" for c in columns) for e in table]
     (args.out / "curve.csv").write_text("\n".join(lines) + "\n")
     for e in table:
         count = jaxnav.planner.num_candidates(variants[f"G={e['durations']}"])
@@ -108,7 +116,8 @@ def main(argv: list[str] | None = None) -> None:
         collision = f"{e['collision']:.3f} [{e['collision_lo']:.3f}, {e['collision_hi']:.3f}]"
         print(
             f"G={e['durations']:>4} ({count:,} candidates): success {success}, collision"
-            f" {collision}, {e['decision_ms']:.1f} ms per decision ({e['episodes']} episodes)"
+            f" {collision}, time to goal {e['time']:.2f} ± {e['time_ci'] or 0:.2f} s,"
+            f" {e['decision_ms']:.1f} ms per decision ({e['episodes']} episodes)"
         )
 
     fig, (rates, cost) = plt.subplots(1, 2, figsize=(11, 4))
@@ -134,7 +143,7 @@ def main(argv: list[str] | None = None) -> None:
         yscale="log",
         xlabel="first-arc durations G",
         ylabel="decisions per second",
-        title="one decision from the start belief (median)",
+        title=f"one decision, {TIMED}, float32 (median over an episode)",
     )
     cost.set_xticks(gs, [str(g) for g in gs])
     fig.tight_layout()

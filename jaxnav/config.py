@@ -157,7 +157,7 @@ class PlannerConfig:
     risk_budget: float = 0.01
     risk_substeps: int = risk_lib.SUBSTEPS
     risk_updates: bool = True
-    risk_chunk: int | None = 256
+    risk_chunk: int | None = 64
     risk_weight: float = 1.0
     model: str = "arc"
     ellipse: str = "diag"

@@ -177,12 +177,21 @@ def expected_sigma(scenario: Scenario, dt: float = 1.0, updates: int = 50) -> fl
     >>> round(expected_sigma(s), 3)
     0.131
     """
-    v = float(scenario.v_max)
+
+    def key(a):
+        return np.asarray(a, np.float64).tobytes()
+
+    noise = (key(scenario.Q), key(scenario.R), key(scenario.start_cov))
+    return _steady_sigma(float(scenario.v_max), *noise, float(dt), int(updates))
+
+
+@functools.lru_cache(maxsize=64)  # plan asks for it on every call
+def _steady_sigma(v: float, Q: bytes, R: bytes, P: bytes, dt: float, updates: int) -> float:
     F = np.array([[1, 0, 0], [0, 1, v * dt], [0, 0, 1]], np.float64)
     G = np.array([[dt, 0], [0, v * dt * dt / 2], [0, dt]], np.float64)
-    Q = G @ np.asarray(scenario.Q, np.float64) @ G.T
-    R = np.asarray(scenario.R, np.float64)
-    P = np.asarray(scenario.start_cov, np.float64)
+    Q = G @ np.frombuffer(Q).reshape(2, 2) @ G.T
+    R = np.frombuffer(R).reshape(3, 3)
+    P = np.frombuffer(P).reshape(3, 3)
     for _ in range(updates):
         P = F @ P @ F.T + Q
         P = P - P @ np.linalg.solve(P + R, P)

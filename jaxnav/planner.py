@@ -212,9 +212,6 @@ def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfi
     prog = jax.vmap(lambda ell, e: progress(ell, e, scenario, config, table))(length, ends)
     n = prog.shape[0]  # the candidates, then standing still
     usable = jnp.append(cs.valid & _moves_first(us[:-1]), False)
-    group = jnp.where(jnp.arange(n) == n - 1, 0, jnp.where(usable, 1, 2))
-    order = jnp.lexsort((prog, group))  # standing still, usable by progress, the rest
-    needed = 1 + jnp.sum(usable)
     k = n if config.risk_chunk is None else min(config.risk_chunk, n)
 
     def bound(u, ell):
@@ -222,40 +219,41 @@ def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfi
         return s.beliefs, s.reward, s.risk
 
     inf = jnp.asarray(jnp.inf, prog.dtype)
-    sorted_usable, sorted_prog = usable[order], prog[order]
+    # pass order: standing still first, then the unbounded usable ones by progress (an
+    # unreachable end's +inf clipped so that they still come before everything bounded)
+    urgency = -jnp.minimum(prog, jnp.finfo(prog.dtype).max)
     shapes = jax.eval_shape(bound, us[0], length[0])[0]
     beliefs = jax.tree.map(lambda a: jnp.zeros((n, *a.shape), a.dtype), shapes)
-    init = (jnp.zeros((), jnp.int32), (beliefs, jnp.zeros(n, prog.dtype), jnp.full((n,), inf)))
+    scores = (beliefs, jnp.zeros(n, prog.dtype), jnp.full((n,), inf))
+    init = (jnp.zeros(n, bool), scores)
 
     def settled(carry):
-        i, (_, _, risk) = carry
-        best = jnp.min(jnp.where(sorted_usable & (risk <= config.risk_budget), sorted_prog, inf))
-        upcoming = sorted_prog[jnp.minimum(i * k, n - 1)]
-        return (i * k >= needed) | (upcoming > _tie_limit(best)) | settle
+        bounded, (_, _, risk) = carry
+        left = usable & ~bounded
+        best = jnp.min(jnp.where(usable & (risk <= config.risk_budget), prog, inf))
+        upcoming = jnp.min(jnp.where(left, prog, inf))
+        return ~jnp.any(left) | (upcoming > _tie_limit(best)) | settle
 
-    def one_chunk(carry):
-        i, done = carry
-        start = jnp.minimum(i * k, n - k)  # the last chunk may repeat some: same values
-        rows = lax.dynamic_slice_in_dim(order, start, k)
-        new = jax.vmap(bound)(us[rows], length[rows])
-        return i + 1, jax.tree.map(
-            lambda a, b_: lax.dynamic_update_slice_in_dim(a, b_, start, 0), done, new
+    def one_pass(carry):
+        bounded, done = carry
+        order = (
+            jnp.where(usable & ~bounded, urgency, -inf)
+            .at[-1]
+            .set(jnp.where(bounded[-1], -inf, inf))
         )
+        rows = lax.top_k(order, k)[1]  # past the usable ones: repeats, same values
+        new = jax.vmap(bound)(us[rows], length[rows])
+        return bounded.at[rows].set(True), jax.tree.map(lambda a, b_: a.at[rows].set(b_), done, new)
 
     # at least one pass (standing still is always bounded)
-    _, (beliefs, reward, risk) = lax.while_loop(
-        lambda c: (c[0] == 0) | ~settled(c), one_chunk, init
-    )
-    position = jnp.zeros(n, jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
-    risk_all = risk[position]
+    _, (beliefs, reward, risk) = lax.while_loop(lambda c: ~c[0][-1] | ~settled(c), one_pass, init)
 
     def picked_at(index):  # beliefs, reward and risk of candidate ``index``
-        p = position[index]
-        return jax.tree.map(lambda a: a[p], beliefs), reward[p], risk[p]
+        return jax.tree.map(lambda a: a[index], beliefs), reward[index], risk[index]
 
     return (
         usable[:-1],
-        risk_all[:-1],
+        risk[:-1],
         prog[:-1],
         us[:-1],
         picked_at,
