@@ -279,9 +279,9 @@ SECTIONS["belief"] = bench_belief
 
 def bench_plan(repeats: int = 7) -> None:
     """Steady-state latency and compile time of ``plan`` on ``paper-fig4b`` at σ = 0.2:
-    the default config (rule ``"chance"``, 128 durations × all families, N = 3) in float32
+    the default config (rule ``"chance"``, 64 durations × all families, N = 3) in float32
     and float64, and, side by side in float32, the paper's rule and ``"chance"`` at equal
-    candidate counts (G = 128 and the former default G = 1024), so that the cost of the
+    candidate counts (the default G and the paper reproduction's G = 1024), so that the cost of the
     collision bound is a ratio measured in one run; candidates scored per second, and the
     same for :mod:`jaxnav.baseline` (Algorithm 1, one candidate at a time)."""
     import dataclasses
@@ -298,7 +298,7 @@ def bench_plan(repeats: int = 7) -> None:
     runs = [
         ("default", jnp.float32, default),
         ("default", jnp.float64, default),
-        ("paper G=128", jnp.float32, dataclasses.replace(default, rule="paper")),
+        ("paper G=default", jnp.float32, dataclasses.replace(default, rule="paper")),
         (
             "paper G=1024",
             jnp.float32,
@@ -329,8 +329,8 @@ def bench_plan(repeats: int = 7) -> None:
             f" {count / t / 1e6:6.2f} M candidates/s, compile {t_compile:.1f} s"
             f" (status {Status(int(d.status)).label}, risk {float(d.risk):.3g})"
         )
-    for g in (128, 1024):
-        default_key = "default float32" if g == 128 else f"chance G={g} float32"
+    for g in ("default", 1024):
+        default_key = "default float32" if g == "default" else f"chance G={g} float32"
         ratio = times[default_key] / times[f"paper G={g} float32"]
         print(f"chance / paper decision time at G = {g}: {ratio:.2f}x (target: ≤ 2x)")
     ratio = times["default float32"] / times["paper G=1024 float32"]
@@ -344,12 +344,12 @@ def bench_plan(repeats: int = 7) -> None:
         f"`risk_chunk=None`: {times['default, bound all float32'] * 1e3:.1f} ms",
         f"{ratio:.1f}× faster",
     )
-    ratio = times["default float32"] / times["paper G=128 float32"]
+    ratio = times["default float32"] / times["paper G=default float32"]
     report(
         "plan",
         "the same against the paper's rule on the same candidates",
         f"{times['default float32'] * 1e3:.1f} ms",
-        f"rule `paper`: {times['paper G=128 float32'] * 1e3:.1f} ms",
+        f"rule `paper`: {times['paper G=default float32'] * 1e3:.1f} ms",
         f"{ratio:.2f}× (target ≤ 2×)",
     )
     # The first decision is one state; the states of a closed-loop episode (paper-fig4b
@@ -435,7 +435,7 @@ def bench_simulate(max_steps: int = 30) -> None:
     """Episodes and decisions per second of ``simulate_many`` on ``paper-fig4a`` in
     float32, compilation timed apart: 1,000 episodes with the paper's Algorithm 1
     (``rule="sequential"``, 1,024 candidates per decision), and 200 at the default config
-    (rule ``"chance"``, 7,680 candidates per decision, bounded in order of progress; the
+    (rule ``"chance"``, 3,840 candidates per decision, bounded in order of progress; the
     rate is per decision, so 200 measure it), with the time 1,000 would take; and the peak
     memory XLA plans for 1,000 episodes at the default config (arguments, outputs and
     temporaries of the compiled program)."""

@@ -6,8 +6,8 @@ For every scenario and σ, decision beliefs are taken from the start and from a 
 episode of the default rule ``"chance"``; from each belief, candidates of
 ``planner.evaluate`` are sampled across the range of their predicted collision bound (strata
 of risk crossed with the paper's reward test), and the decisions of rules ``"chance"`` and
-``"paper"`` are added. The episodes and the rules' decisions use ``--durations`` (64)
-first-arc durations instead of the default 128, to keep the run within minutes on two cores.
+``"paper"`` are added. The episodes and the rules' decisions use ``--durations`` (64, the
+default's) first-arc durations.
 Each decision's controls (N steps) are then driven open loop by the true system: start pose
 ``x0 ~ N(b.mean, b.cov)``, one actuator error ``w ~ N(0, Q)`` per step entering every piece
 by the scenario's noise gains, exact arc motion, and a collision check of the vehicle disk

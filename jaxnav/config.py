@@ -108,8 +108,11 @@ class PlannerConfig:
     Attributes:
         horizon: N, number of predicted steps (paper: 3).
         dt: T, seconds per step (paper: 1).
-        num_durations: G, first-arc durations per word and per first arc (default 128; the
-            paper's Algorithm 1 is reproduced at 1024, ``jaxnav.sweep.VARIANTS``).
+        num_durations: G, first-arc durations per word and per first arc (default 64: in
+            closed loop on the bundled worlds it reaches the goal as often, collides as
+            rarely and arrives as fast as 128, at half the candidates, while 16 and 32 arrive
+            later; README, ``experiments/candidate_curve.py``; the paper's Algorithm 1 is
+            reproduced at 1024, ``jaxnav.sweep.VARIANTS``).
         first_arc_span: heading range of the duration grid, radians: family "words" varies
             each first arc by ±span/2 around its own, family "arc" from 0 to span.
         families: candidate families (:data:`jaxnav.candidates.FAMILIES`); default: all
@@ -148,7 +151,7 @@ class PlannerConfig:
 
     horizon: int = 3
     dt: float = 1.0
-    num_durations: int = 128
+    num_durations: int = 64
     first_arc_span: float = 2 * math.pi
     families: tuple[str, ...] | None = None
     rule: str = "chance"
@@ -225,7 +228,7 @@ def num_candidates(config: PlannerConfig) -> int:
     """Number of candidates that :func:`jaxnav.plan` scores per decision under ``config``.
 
     >>> num_candidates(PlannerConfig())
-    7680
+    3840
     """
     if config.rule == "sequential":
         return config.num_durations
