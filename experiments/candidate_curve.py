@@ -1,10 +1,10 @@
 """Decision quality and cost against the candidate count G (issue 14, item 2).
 
 The default config at G first-arc durations per word and family (``num_durations``), in
-closed loop on every bundled world but paper-fig2 (fig4a, fig4b and fig5 are the paper's
-worlds with their obstacles), and the time of one decision (the compiled program alone,
-float32) over the states of one episode. The episodes are a sweep (``jaxnav.sweep.run``,
-one variant per G), so an interrupted run resumes where it stopped.
+closed loop on seven bundled worlds (paper-fig4a, whose world paper-fig4b shares,
+paper-fig5 and the five test worlds), and the time of one decision (the compiled program
+alone, float32) over the states of one episode. The episodes are a sweep
+(``jaxnav.sweep.run``, one variant per G), so an interrupted run resumes where it stopped.
 
 Usage::
 
@@ -25,7 +25,6 @@ from pathlib import Path
 
 WORLDS = (
     "paper-fig4a",
-    "paper-fig4b",
     "paper-fig5",
     "wall-detour",
     "slalom",
