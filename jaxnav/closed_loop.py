@@ -469,8 +469,9 @@ def simulate(
         An :class:`Episode` with histories and :class:`Metrics`.
 
     >>> import jax, jaxnav
-    >>> s = jaxnav.scenarios.load("paper-fig5")
-    >>> ep = simulate(jax.random.key(0), s, jaxnav.PlannerConfig(num_durations=32))
+    >>> s = jaxnav.scenarios.load("paper-fig4a")
+    >>> algorithm1 = jaxnav.PlannerConfig(rule="sequential", num_durations=8)  # a small grid
+    >>> ep = simulate(jax.random.key(0), s, algorithm1)
     >>> Outcome(int(ep.metrics.outcome)).label
     'goal'
     """
@@ -502,7 +503,8 @@ def simulate_many(
     >>> import jax, jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig5")
     >>> keys = jax.random.split(jax.random.key(0), 2)
-    >>> eps = simulate_many(keys, s, jaxnav.PlannerConfig(num_durations=32), max_steps=20)
+    >>> algorithm1 = jaxnav.PlannerConfig(rule="sequential", num_durations=8)  # a small grid
+    >>> eps = simulate_many(keys, s, algorithm1, max_steps=8)
     >>> eps.metrics.steps.shape
     (2,)
     """

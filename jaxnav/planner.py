@@ -413,8 +413,9 @@ def evaluate(
 
     >>> import jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig4a")
-    >>> cs, scores = evaluate(s.belief, s, PlannerConfig(num_durations=8))
-    >>> cs.valid.shape == scores.reward.shape == (num_candidates(PlannerConfig(num_durations=8)),)
+    >>> c = PlannerConfig(rule="paper", num_durations=8)
+    >>> cs, scores = evaluate(s.belief, s, c)
+    >>> cs.valid.shape == scores.reward.shape == (num_candidates(c),)
     True
     """
     b, scenario, config, table = _boundary(b, scenario, config, table)
@@ -448,8 +449,8 @@ def plan(
 
     >>> import jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig4a")
-    >>> d = plan(s.belief, s, PlannerConfig(num_durations=64))
+    >>> d = plan(s.belief, s, PlannerConfig(rule="sequential", num_durations=8))  # Algorithm 1
     >>> Status(int(d.status)).label, d.controls.shape
-    ('modified', (3, 7, 3))
+    ('reference', (3, 7, 3))
     """
     return _plan_jit(*_boundary(b, scenario, config, table))

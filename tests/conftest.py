@@ -13,9 +13,20 @@ import gc
 import os
 import tempfile
 
-import jax
 import pytest
 from hypothesis import settings
+
+# XLA:CPU's new fusion emitters take about 40 % of the compile time of a plan or simulate
+# program, and the suite is mostly compilation: the classic emitters give the same results
+# (100 leaves of plan and simulate outputs compared: identical, one float64 leaf off by
+# 1e-18) at the same run time. Set before JAX starts its backend; the environment carries
+# it to the suite's subprocesses (CLI, notebooks, Dask workers), whose programs then match
+# the persistent cache's. A flag the caller set is kept.
+_EMITTERS = "--xla_cpu_use_fusion_emitters"
+if _EMITTERS not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_EMITTERS}=false".strip()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")

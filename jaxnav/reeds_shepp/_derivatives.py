@@ -14,8 +14,7 @@ from jaxnav.reeds_shepp._formulas import (
     materialised,
     min_total,
     prepare,
-    row_path,
-    row_totals,
+    rows,
     transform,
 )
 from jaxnav.reeds_shepp._numerics import HALF_PI
@@ -106,9 +105,9 @@ def _length_tangent(primals, tangents, lengths, k):
 def _shortest_row(start, goal, turning_radius):
     """(lengths (5,) world units, row) of the shortest row."""
     g = materialised(prepare(start, goal, turning_radius))
-    k = jnp.argmin(row_totals(g)).astype(jnp.int32)  # a reduction: computed once
-    lengths, feasible = row_path(g, k)
-    return materialised(jnp.where(feasible, lengths * g.r, 0), g.r), k
+    lengths, totals = rows(g)
+    k = jnp.argmin(totals).astype(jnp.int32)
+    return materialised(jnp.where(totals[k] < jnp.inf, lengths[k] * g.r, 0), g.r), k
 
 
 @jax.custom_jvp

@@ -251,21 +251,6 @@ ROW_WORD = np.asarray(
 )
 
 
-def _row_table() -> dict[str, np.ndarray]:
-    """Static columns per row: formula index, vector index and the transform's terms."""
-    rows = []
-    for name, tr in ROWS:
-        back, sign, th_sign, th_off, ph_sign = transform(tr)
-        kind = "A" if name in _A_TYPE else "B"
-        vector = _VECTORS.index(_SOURCE[(kind, back, "M" in tr)])
-        rows.append((_FORMULAS.index(name), vector, back, sign, th_sign, th_off, ph_sign))
-    keys = ("formula", "vector", "back", "sign", "th_sign", "th_off", "ph_sign")
-    return {k: np.asarray(col) for k, col in zip(keys, zip(*rows, strict=True), strict=True)}
-
-
-_ROW = _row_table()
-
-
 def _col(values, like):
     """A static per-row column ``values`` (n,), shaped to broadcast against (n, *like.shape)
     and, unless boolean, of ``like``'s dtype (a float64 column would promote float32 work)."""
@@ -300,14 +285,14 @@ def _group(g: _Goal, name: str, rows: list[int]):
     return jnp.pad(ordered, pad), totals
 
 
-def _rows(g: _Goal):
+def rows(g: _Goal):
     """Every row (52): signed lengths (52, 5, *batch) in units of r, and totals (52, *batch).
 
     Each base formula is evaluated once, on the stack of its rows: 9 formula evaluations
     in the program instead of 52 (a vmap of one row over all rows would evaluate all 9
     formulas on every row: 25x slower when batched).
     """
-    lengths, totals = zip(*(_group(g, name, rows) for name, rows in _GROUPS), strict=True)
+    lengths, totals = zip(*(_group(g, name, members) for name, members in _GROUPS), strict=True)
     order = jnp.asarray(_ROW_ORDER)
     return jnp.concatenate(lengths)[order], jnp.concatenate(totals)[order]
 
@@ -317,7 +302,7 @@ def min_total(g: _Goal):
 
     Every intermediate is one value per instance and the rows are combined by elementwise
     minima, so the batched graph is a few same-shape elementwise fusions: fast, and quick to
-    compile. (A stack of the rows, as in :func:`row_totals`, compiles to one fusion per row.)
+    compile. (The stack of :func:`rows` is 5x slower here, where only the minimum is needed.)
     """
     best = None
     for name, tr in ROWS:
@@ -328,59 +313,10 @@ def min_total(g: _Goal):
     return best
 
 
-def row_totals(g: _Goal):
-    """Total of every row (52,), in units of r (+inf where infeasible)."""
-    totals = []
-    for name, tr in ROWS:
-        kind = "A" if name in _A_TYPE else "B"
-        lens, ok = _formula(name, *_frame(g, kind, tr), g.tol_a)
-        totals.append(jnp.where(ok, sum(jnp.abs(a) for a in lens), jnp.inf))
-    return jnp.stack(totals)
-
-
-def row_path(g: _Goal, k):
-    """Signed segment lengths (5,) in units of r and feasibility of row ``k`` (traced int).
-
-    The row's vector data and transform are selected by ``k``; every base formula runs on
-    them and the row's own is kept.
-    """
-    dtype = g.r.dtype
-    tb = {f: jnp.asarray(col)[k] for f, col in _ROW.items()}
-
-    def pick(values):
-        out = values[-1]
-        for i in range(len(values) - 2, -1, -1):
-            out = jnp.where(tb["vector"] == i, values[i], out)
-        return out
-
-    zero = jnp.zeros_like(g.phi)
-    v = _Vec(*(pick([getattr(g.vec[key], f) for key in _VECTORS]) for f in _Vec._fields))
-    fields = sorted({f for key in _VECTORS for f in g.per[key]})
-    p = {f: pick([g.per[key].get(f, zero) for key in _VECTORS]) for f in fields}
-    p = {f: a.astype(bool) if f.endswith("_ok") else a for f, a in p.items()}
-    th0 = jnp.where(tb["back"], g.phi - v.theta, v.theta)
-    th = jnp.where(v.small, 0, tb["th_sign"].astype(dtype) * th0 + tb["th_off"].astype(dtype))
-    ph = tb["ph_sign"].astype(dtype) * g.phi
-    lengths = [zero] * NUM_SEGMENTS
-    feasible = jnp.zeros(jnp.shape(zero), bool)
-    one = jnp.where(g.r > 0, 1, 2).astype(dtype)  # see materialised
-    for i, name in enumerate(_FORMULAS):
-        lens, ok = _formula(name, th, ph, v, p, g.tol_a)
-        lens = [a / one for a in lens]
-        pad = [zero] * (NUM_SEGMENTS - len(lens))
-        mine = tb["formula"] == i
-        lengths = [
-            jnp.where(mine, jnp.where(tb["back"], b, f), cur)
-            for f, b, cur in zip(lens + pad, lens[::-1] + pad, lengths, strict=True)
-        ]
-        feasible = jnp.where(mine, ok, feasible)
-    return jnp.stack(lengths) * tb["sign"].astype(dtype), feasible
-
-
 def word_paths(start, goal, turning_radius):
     """All 48 words: ``(lengths (48, 5) world units, totals (48,))``."""
     g = materialised(prepare(start, goal, turning_radius))
-    lengths, row_totals = _rows(g)
+    lengths, row_totals = rows(g)
     totals = jnp.where(row_totals < jnp.inf, jnp.sum(jnp.abs(lengths), axis=1), jnp.inf)
     # C|C|C: the shorter of the direct and the backward solution.
     d, b = ROW_WORD[NUM_WORDS:], np.arange(NUM_WORDS, len(ROWS))
