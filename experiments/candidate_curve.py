@@ -36,9 +36,10 @@ DURATIONS = (16, 32, 64, 128)
 TIMED = "paper-fig4b"  # the world of bench.py plan
 
 
-def decision_ms(config, sigma: float, repeats: int = 3) -> float:
-    """Median time of one float32 decision over the states of a closed-loop episode of
-    :data:`TIMED` (seed 0), in ms."""
+def decision_ms(configs: dict, sigma: float, rounds: int = 5) -> dict:
+    """Per key of ``configs``, the median time of one float32 decision over the states of
+    its closed-loop episode of :data:`TIMED` (seed 0), in ms. The configs are timed in
+    turn, round after round, so that the drift of a shared machine falls on all alike."""
     import jax
     import jax.numpy as jnp
 
@@ -46,15 +47,21 @@ def decision_ms(config, sigma: float, repeats: int = 3) -> float:
     from jaxnav import planner
 
     s = jaxnav.scenarios.load(TIMED).with_uncertainty(sigma).astype(jnp.float32)
-    episode = jaxnav.simulate(jax.random.key(0), s, config)
-    runs = []
-    for k in range(int(episode.metrics.steps)):
-        args = planner._boundary(jaxnav.belief.Belief(episode.means[k], episode.covs[k]), s, config)
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            jax.block_until_ready(planner._plan_jit(*args))
-            runs.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(runs)
+    states = {}
+    for key, config in configs.items():
+        episode = jaxnav.simulate(jax.random.key(0), s, config)
+        states[key] = [
+            planner._boundary(jaxnav.belief.Belief(episode.means[k], episode.covs[k]), s, config)
+            for k in range(int(episode.metrics.steps))
+        ]
+    runs = {key: [] for key in configs}
+    for _ in range(rounds):
+        for key, calls in states.items():
+            for args in calls:
+                t0 = time.perf_counter()
+                jax.block_until_ready(planner._plan_jit(*args))
+                runs[key].append(time.perf_counter() - t0)
+    return {key: 1e3 * statistics.median(r) for key, r in runs.items()}
 
 
 def curve(rows, durations, times_ms) -> list[dict]:
@@ -86,6 +93,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -103,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
         seeds=args.seeds,
         chunk=min(args.seeds, 20),
     )
-    times_ms = {g: decision_ms(variants[f"G={g}"], args.sigma) for g in args.durations}
+    times_ms = decision_ms({g: variants[f"G={g}"] for g in args.durations}, args.sigma)
     table = curve(rows, args.durations, times_ms)
     columns = list(table[0])
     lines = [",".join(columns)]
@@ -134,17 +142,18 @@ def main(argv: list[str] | None = None) -> None:
         ylabel="rate per episode",
         title=f"closed loop, {len(args.worlds)} worlds × {args.seeds} seeds, σ {args.sigma:g}",
     )
-    rates.set_xticks(gs, [str(g) for g in gs])
     rates.legend()
     cost.plot(gs, [1e3 / e["decision_ms"] for e in table], marker="o")
     cost.set(
         xscale="log",
-        yscale="log",
+        ylim=(0, None),
         xlabel="first-arc durations G",
         ylabel="decisions per second",
-        title=f"one decision, {TIMED}, float32 (median over an episode)",
+        title=f"one decision, {TIMED}, float32\n(median over the states of an episode)",
     )
-    cost.set_xticks(gs, [str(g) for g in gs])
+    for ax in (rates, cost):  # the grid's own ticks only (a log axis adds minor labels)
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        ax.set_xticks(gs, [str(g) for g in gs])
     fig.tight_layout()
     cli.save_figure(fig, args.out / "curve.png")
 

@@ -105,16 +105,15 @@ def test_expected_updates_change_only_the_steps_after_the_first():
     def replace(**kw):
         return dataclasses.replace(config, **kw)
 
+    horizon_risk = jax.jit(scoring.horizon_risk)  # one program per config, not op by op
     bs = jaxnav.belief.rollout(s.belief, d.controls, 1.0, s.Q)
-    with_updates = scoring.horizon_risk(s.belief, d.controls, bs, s, config)
-    open_loop = scoring.horizon_risk(
-        s.belief, d.controls, bs, s, dataclasses.replace(config, risk_updates=False)
-    )
+    with_updates = horizon_risk(s.belief, d.controls, bs, s, config)
+    open_loop = horizon_risk(s.belief, d.controls, bs, s, replace(risk_updates=False))
     assert float(with_updates) <= float(open_loop)
     one = d.controls[:1]
     bs1 = jaxnav.belief.rollout(s.belief, one, 1.0, s.Q)
     first = [
-        float(scoring.horizon_risk(s.belief, one, bs1, s, replace(horizon=1, risk_updates=flag)))
+        float(horizon_risk(s.belief, one, bs1, s, replace(horizon=1, risk_updates=flag)))
         for flag in (True, False)
     ]
     assert first[0] == first[1]
