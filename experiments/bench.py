@@ -99,8 +99,8 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
 
     s = jaxnav.scenarios.load("paper-fig4a").astype(jnp.float32)
     config = jaxnav.PlannerConfig()
-    args = planner._boundary(s.belief, s, config)
-    t_c = compile_seconds(planner._plan_jit, *args)
+    args = planner.decision._boundary(s.belief, s, config)
+    t_c = compile_seconds(planner.decision._plan_jit, *args)
     jaxnav.plan(s.belief, s, config)
     t_r = median_seconds(lambda: jaxnav.plan(s.belief, s, config), repeats)
     print(f"plan (default): compile {t_c:.2f} s (target ≤ 4 s), run {t_r * 1e3:.1f} ms")
@@ -310,7 +310,9 @@ def bench_plan(repeats: int = 7) -> None:
     rates, times = {}, {}
     for label, dtype, config in runs:
         sd = s.astype(dtype)
-        t_compile = compile_seconds(planner._plan_jit, *planner._boundary(sd.belief, sd, config))
+        t_compile = compile_seconds(
+            planner.decision._plan_jit, *planner.decision._boundary(sd.belief, sd, config)
+        )
         d = jax.block_until_ready(jaxnav.plan(sd.belief, sd, config))
         t = median_seconds(lambda sd=sd, config=config: jaxnav.plan(sd.belief, sd, config), repeats)
         count = planner.num_candidates(config)

@@ -46,8 +46,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 import jaxnav
-from jaxnav import dynamics, risk
+from jaxnav import dynamics
 from jaxnav.belief import Belief
+from jaxnav.planner import risk
 from jaxnav.sweep import wilson_interval
 
 SCENARIOS = (
@@ -126,7 +127,8 @@ def true_collisions(key, mean, chol, us, scenario, dt: float, samples: int, inst
 
 @functools.partial(jax.jit, static_argnames="dt")
 def bounds(b: Belief, controls, scenario, dt: float):
-    """:func:`jaxnav.risk.collision_bound` of every control sequence ``controls`` (C, N, P, 3)."""
+    """:func:`jaxnav.planner.risk.collision_bound` of every control sequence ``controls``
+    (C, N, P, 3)."""
     return jax.vmap(lambda us: risk.collision_bound(b, us, dt, scenario))(controls)
 
 
@@ -376,7 +378,8 @@ def summary_text(rows: list[dict], args, seconds: float) -> str:
     scenarios = sorted({r["scenario"] for r in rows})
     sigmas = sorted({r["sigma"] for r in rows})
     parts = [
-        "Collision bound (jaxnav.risk.collision_bound) against Monte Carlo on the true system",
+        "Collision bound (jaxnav.planner.risk.collision_bound) against Monte Carlo"
+        " on the true system",
         f"scenarios: {', '.join(scenarios)}; sigmas: {', '.join(f'{s:g}' for s in sigmas)}",
         f"{len(rows)} decisions, {args.samples} draws each, {INSTANTS} checks per step; "
         f"rule decisions with num_durations={args.durations}; wall time {seconds:.0f} s",

@@ -44,14 +44,15 @@ def decision_ms(configs: dict, sigma: float, rounds: int = 5) -> dict:
     import jax.numpy as jnp
 
     import jaxnav
-    from jaxnav import planner
 
     s = jaxnav.scenarios.load(TIMED).with_uncertainty(sigma).astype(jnp.float32)
     states = {}
     for key, config in configs.items():
         episode = jaxnav.simulate(jax.random.key(0), s, config)
         states[key] = [
-            planner._boundary(jaxnav.belief.Belief(episode.means[k], episode.covs[k]), s, config)
+            jaxnav.planner.decision._boundary(
+                jaxnav.belief.Belief(episode.means[k], episode.covs[k]), s, config
+            )
             for k in range(int(episode.metrics.steps))
         ]
     runs = {key: [] for key in configs}
@@ -59,7 +60,7 @@ def decision_ms(configs: dict, sigma: float, rounds: int = 5) -> dict:
         for key, calls in states.items():
             for args in calls:
                 t0 = time.perf_counter()
-                jax.block_until_ready(planner._plan_jit(*args))
+                jax.block_until_ready(jaxnav.planner.decision._plan_jit(*args))
                 runs[key].append(time.perf_counter() - t0)
     return {key: 1e3 * statistics.median(r) for key, r in runs.items()}
 

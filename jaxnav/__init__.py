@@ -2,12 +2,12 @@
 
 The modules follow the data flow of one decision: :mod:`~jaxnav.scenarios` (the world) ->
 :mod:`~jaxnav.costtogo` (the map's cost-to-go, once per map) -> :mod:`~jaxnav.reeds_shepp`
-(time-optimal paths) -> :mod:`~jaxnav.candidates` (first-arc
-variants) -> :mod:`~jaxnav.belief` (EKF prediction, over :mod:`~jaxnav.dynamics`) ->
-:mod:`~jaxnav.reward` (eq. 13 of ``docs/method.md``) -> :mod:`~jaxnav.planner` (selection), or the
-sampling baseline :mod:`~jaxnav.mppi`; then the loop, :mod:`~jaxnav.closed_loop`, and
-experiments over it, :mod:`~jaxnav.sweep`. Figures live in :mod:`jaxnav.plotting` and the
-command line in :mod:`jaxnav.cli` (neither imported here).
+(time-optimal paths) -> :mod:`~jaxnav.planner` (candidates, their predicted beliefs over
+:mod:`~jaxnav.belief` and :mod:`~jaxnav.dynamics`, the paper's reward and the collision
+bound, a selection rule, refinement), or the sampling baseline :mod:`~jaxnav.mppi`; then
+the loop, :mod:`~jaxnav.closed_loop`, and experiments over it, :mod:`~jaxnav.sweep`.
+Figures live in :mod:`jaxnav.plotting` and the command line in :mod:`jaxnav.cli` (neither
+imported here).
 
 Importing jaxnav turns on a persistent compilation cache in the user's cache directory
 (``~/.cache/jaxnav/xla``) unless JAX has one configured; ``JAXNAV_CACHE_DIR`` moves it, and
@@ -18,15 +18,12 @@ from jaxnav import (
     _cache,  # noqa: F401  (first: it turns the cache on before anything compiles)
     baseline,
     belief,
-    candidates,
     closed_loop,
     costtogo,
     dynamics,
     mppi,
     planner,
     reeds_shepp,
-    refine,
-    reward,
     scenarios,
     status,
     sweep,
@@ -47,7 +44,6 @@ __all__ = [
     "Scenario",
     "baseline",
     "belief",
-    "candidates",
     "closed_loop",
     "costtogo",
     "dynamics",
@@ -55,8 +51,6 @@ __all__ = [
     "plan",
     "planner",
     "reeds_shepp",
-    "refine",
-    "reward",
     "scenarios",
     "simulate",
     "simulate_many",

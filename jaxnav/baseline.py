@@ -26,8 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxnav import candidates as cand
 from jaxnav import reeds_shepp as rs
+from jaxnav.planner import candidates as cand
 
 __all__ = [
     "BaselineDecision",
@@ -148,7 +148,7 @@ def reward(means, covs, goal, eps, obstacles, rho, k_sigma):
 
     The 1-sigma ellipse of diag(P) scaled by ``k_sigma``; an obstacle of inflation radius
     ``rho`` (obstacle + vehicle radius) is tested against the conservative outer ellipse of
-    the Minkowski sum used by :mod:`jaxnav.reward` (exact for ``rho = 0``).
+    the Minkowski sum used by :mod:`jaxnav.planner.reward` (exact for ``rho = 0``).
     """
     total = 0.0
     for m, P in zip(means, covs, strict=True):

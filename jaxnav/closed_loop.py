@@ -32,12 +32,12 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
 from jaxnav import belief as belief_lib
-from jaxnav import dynamics, mppi, scoring
+from jaxnav import dynamics, mppi
 from jaxnav import planner as planner_lib
-from jaxnav import reward as reward_lib
 from jaxnav.belief import Belief
 from jaxnav.mppi import MPPIConfig
-from jaxnav.planner import PlannerConfig
+from jaxnav.planner import PlannerConfig, scoring
+from jaxnav.planner import reward as reward_lib
 from jaxnav.scenarios import Scenario, check_scenario
 from jaxnav.status import Outcome, Status
 
@@ -77,7 +77,7 @@ class Metrics(NamedTuple):
         cusps: changes of gear (forward <-> reverse) in the executed controls.
         min_clearance: least distance between the true vehicle disk and an obstacle disk
             over all checked instants (negative inside; ``finfo.max`` without obstacles).
-        min_margin: least :func:`jaxnav.reward.obstacle_margin` of the beliefs (after each
+        min_margin: least :func:`jaxnav.planner.reward.obstacle_margin` of the beliefs (after each
             update), the smallest Mahalanobis-type margin (≤ 1: an obstacle in the ellipse).
         goal_error: true distance to the goal position at the end, world units.
     """

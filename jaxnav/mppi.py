@@ -45,17 +45,18 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, PRNGKeyArray
 
 from jaxnav import belief as belief_lib
-from jaxnav import candidates as cand
 from jaxnav import costtogo as ctg
-from jaxnav import dynamics, scoring
+from jaxnav import dynamics
 from jaxnav import reeds_shepp as rs
-from jaxnav import reward as reward_lib
-from jaxnav import risk as risk_lib
 from jaxnav._checks import check_choice, check_int, check_number, register_config
 from jaxnav.belief import Belief
-from jaxnav.config import PlannerConfig
+from jaxnav.planner import candidates as cand
+from jaxnav.planner import reward as reward_lib
+from jaxnav.planner import risk as risk_lib
+from jaxnav.planner import scoring
+from jaxnav.planner.config import PlannerConfig
+from jaxnav.planner.scoring import Decision
 from jaxnav.scenarios import Scenario
-from jaxnav.scoring import Decision
 from jaxnav.status import Status
 
 __all__ = ["NUM_PIECES", "MPPIConfig", "decide", "initial_nominal", "resolve_table"]

@@ -25,11 +25,11 @@ from matplotlib.patches import Circle, Ellipse
 
 from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
-from jaxnav.candidates import Candidates
 from jaxnav.closed_loop import Episode
 from jaxnav.planner import Decision, PlannerConfig
+from jaxnav.planner.candidates import Candidates
+from jaxnav.planner.scoring import Scores
 from jaxnav.scenarios import Scenario
-from jaxnav.scoring import Scores
 
 __all__ = [
     "animate_episode",

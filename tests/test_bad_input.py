@@ -23,12 +23,12 @@ from helpers import build
 
 import jaxnav
 from jaxnav import belief, dynamics, planner, scenarios
-from jaxnav import candidates as cand
 from jaxnav import closed_loop as sim
 from jaxnav import reeds_shepp as rs
-from jaxnav import reward as rw
 from jaxnav.belief import Belief
 from jaxnav.planner import PlannerConfig, RefineConfig
+from jaxnav.planner import candidates as cand
+from jaxnav.planner import reward as rw
 
 NAN, INF = float("nan"), float("inf")
 

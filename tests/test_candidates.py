@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxnav import candidates as cand
 from jaxnav import reeds_shepp as rs
+from jaxnav.planner import candidates as cand
 
 G = 8
 START = jnp.array([0.3, -0.2, 0.4])

@@ -14,9 +14,9 @@ import pytest
 from helpers import PADDED_OBSTACLES, padded, uniform_world
 
 import jaxnav
-from jaxnav import dynamics, planner, risk, scenarios, scoring
+from jaxnav import dynamics, planner, scenarios
 from jaxnav import reeds_shepp as rs
-from jaxnav.planner import PlannerConfig
+from jaxnav.planner import PlannerConfig, decision, risk, scoring
 from jaxnav.status import Status
 
 # The rule's mechanics against oracles written here: the Reeds-Shepp cost-to-go and the
@@ -94,7 +94,7 @@ def test_the_search_in_progress_order_decides_as_bounding_every_candidate():
                 ):
                     np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=field)
         cs, sc = planner.evaluate(s.belief, s, CHANCE)
-        usable = np.asarray(cs.valid) & np.asarray(planner._moves_first(sc.controls))
+        usable = np.asarray(cs.valid) & np.asarray(decision._moves_first(sc.controls))
         feasible = usable & (np.asarray(sc.risk) <= CHANCE.risk_budget)
         assert int(every.num_feasible) == feasible.sum() > 0
         assert 0 < int(ordered.num_feasible) < feasible.sum()

@@ -23,11 +23,11 @@ import pytest
 from helpers import FAR, PADDED_OBSTACLES, RS_FLOAT32, padded, tol, uniform_world
 
 import jaxnav
-from jaxnav import baseline, scoring
+from jaxnav import baseline
 from jaxnav import closed_loop as sim
 from jaxnav import reeds_shepp as rs
-from jaxnav import reward as rw
-from jaxnav.planner import PlannerConfig
+from jaxnav.planner import PlannerConfig, scoring
+from jaxnav.planner import reward as rw
 from jaxnav.status import Outcome, Status
 
 SEQ = PlannerConfig(num_durations=32, rule="sequential")  # = tests/test_closed_loop.CONFIG
@@ -146,7 +146,7 @@ def test_start_overlapping_an_obstacle_is_a_collision_before_any_decision():
 # goal enclosed by obstacles
 
 
-DELTA = jaxnav.candidates.grid_step(1.0, SEQ.num_durations, SEQ.first_arc_span)  # 0.196 s
+DELTA = jaxnav.planner.candidates.grid_step(1.0, SEQ.num_durations, SEQ.first_arc_span)  # 0.196 s
 FACE = 0.25  # distance from the start to the enclosure
 
 
@@ -210,7 +210,7 @@ def numpy_candidate_scores(s, config, ref):
     near = np.linalg.norm(np.asarray(s.obstacles) - mean[:2], axis=1) < FAR / 2
     steer, lengths = np.asarray(ref.steer), np.asarray(ref.lengths)
     gear = 1.0 if rs.WORDS[int(ref.word)][1] == "+" else -1.0
-    step = jaxnav.candidates.grid_step(
+    step = jaxnav.planner.candidates.grid_step(
         float(s.omega_max), config.num_durations, config.first_arc_span
     )
     tau0 = abs(lengths[0]) / v

@@ -23,10 +23,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import jaxnav
-from jaxnav import planner, scoring
-from jaxnav import reward as rw
+from jaxnav import planner
 from jaxnav.belief import Belief
-from jaxnav.planner import PlannerConfig
+from jaxnav.planner import PlannerConfig, scoring
+from jaxnav.planner import reward as rw
 from jaxnav.scenarios import make_scenario
 from jaxnav.status import Outcome, Status
 

@@ -145,9 +145,9 @@ def test_status_and_feasible_count_from_the_start_the_goal_and_an_obstacle(decis
 def _assess(b, us, s):
     """EKF prediction, reward and collision bound of controls ``us``, as the planner's."""
     bs = belief_lib.rollout(b, us, CONFIG.dt, s.Q, CONFIG.model, s.noise_model)
-    params = jaxnav.scoring.reward_params(s, CONFIG.k_sigma)
-    value = jaxnav.reward.reward(bs.mean, bs.cov, params, CONFIG.ellipse)
-    return bs, value, jaxnav.scoring.horizon_risk(b, us, bs, s, CONFIG.planner_view)
+    params = jaxnav.planner.scoring.reward_params(s, CONFIG.k_sigma)
+    value = jaxnav.planner.reward.reward(bs.mean, bs.cov, params, CONFIG.ellipse)
+    return bs, value, jaxnav.planner.scoring.horizon_risk(b, us, bs, s, CONFIG.planner_view)
 
 
 def test_reported_beliefs_reward_and_risk_are_those_of_the_controls(decisions):

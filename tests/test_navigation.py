@@ -12,10 +12,10 @@ import pytest
 from helpers import padded, uniform_world
 
 import jaxnav
-from jaxnav import candidates as cand
 from jaxnav import costtogo as ctg
-from jaxnav import planner, scoring
-from jaxnav.planner import PlannerConfig
+from jaxnav import planner
+from jaxnav.planner import PlannerConfig, rules, scoring
+from jaxnav.planner import candidates as cand
 from jaxnav.status import Outcome
 
 SMALL = PlannerConfig(num_durations=16)
@@ -137,7 +137,7 @@ def test_expected_update_rollout_keeps_the_means_and_shrinks_the_covariances():
 
 def _select(risk, progress, stop_risk):
     usable = jnp.ones(len(risk), bool)
-    return planner._select_chance(
+    return rules.select_chance(
         usable, jnp.asarray(risk), jnp.asarray(progress), jnp.asarray(stop_risk), SMALL
     )
 

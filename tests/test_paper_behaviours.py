@@ -25,9 +25,10 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import analysis, planner, scenarios, scoring
-from jaxnav import reward as reward_lib
+from jaxnav import analysis, planner, scenarios
 from jaxnav.belief import Belief
+from jaxnav.planner import reward as reward_lib
+from jaxnav.planner import scoring
 from jaxnav.status import Status
 
 CONFIG = planner.PlannerConfig(rule="sequential", num_durations=1024)  # N=3, dt=1

@@ -9,10 +9,10 @@ import pytest
 from helpers import blocked_world, pad, padded, uniform_world
 
 import jaxnav
-from jaxnav import baseline, planner, scenarios, scoring
-from jaxnav import candidates as cand
-from jaxnav import reward as reward_lib
-from jaxnav.planner import PlannerConfig
+from jaxnav import baseline, planner, scenarios
+from jaxnav.planner import PlannerConfig, decision, scoring
+from jaxnav.planner import candidates as cand
+from jaxnav.planner import reward as reward_lib
 from jaxnav.status import Status
 
 G = 32
@@ -88,6 +88,37 @@ def test_sequential_rule_equals_the_baseline_on_random_worlds():
     assert agree >= 6  # the random worlds exercise the feasible branch, not only fallbacks
 
 
+# The options no other test runs end to end, together in one program: the paper's Euler
+# model, a 2-sigma ellipse, a 2-step horizon of 0.5 s steps (k_sigma and dt are traced).
+UNUSUAL = dataclasses.replace(SEQUENTIAL, model="euler", k_sigma=2.0, horizon=2, dt=0.5)
+
+
+def test_unusual_options_equal_the_numpy_baseline():
+    rng = np.random.default_rng(11)
+    cases = [load(name) for name in NAMES]
+    for _ in range(8):
+        goal = (rng.uniform(1.5, 3.5), rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi))
+        obstacles = rng.uniform([0.5, -1.5], [3.5, 1.5], size=(6, 2))
+        cases.append(world(obstacles, goal=goal, sigma=float(rng.uniform(0.05, 0.25))))
+    decisions = [planner.plan(s.belief, s, UNUSUAL) for s in cases]
+    feasible = 0
+    for s, d in zip(cases, decisions, strict=True):
+        ref = baseline.decide(s.start, s.start_cov, s, UNUSUAL)
+        assert ref.feasible == (int(d.status) != Status.NO_FEASIBLE), s.name
+        assert d.controls.shape[0] == 2 and d.beliefs.mean.shape == (2, 3)
+        if ref.feasible:
+            np.testing.assert_allclose(d.first_arc, ref.first_arc, rtol=1e-12, err_msg=s.name)
+            assert float(d.reward) == ref.reward, s.name
+            feasible += 1
+    assert feasible >= 4  # the feasible branch is exercised, not only the fallbacks'
+    # and the options matter: the default model and a 1-sigma ellipse decide otherwise
+    plain = dataclasses.replace(UNUSUAL, model="arc", k_sigma=1.0)
+    assert any(
+        float(planner.plan(s.belief, s, plain).first_arc) != float(d.first_arc)
+        for s, d in zip(cases, decisions, strict=True)
+    )
+
+
 def test_reference_status_when_the_optimum_is_free():
     s = world(np.zeros((0, 2)))
     d = planner.plan(s.belief, s, PAPER)
@@ -151,10 +182,10 @@ def test_decision_reward_is_the_reward_of_its_beliefs():
 def test_second_call_compiles_nothing():
     s = load("paper-fig4a")
     planner.plan(s.belief, s, PAPER)
-    before = planner._plan_jit._cache_size()
+    before = decision._plan_jit._cache_size()
     moved = jaxnav.Belief(s.start + jnp.array([0.1, 0.0, 0.0]), s.start_cov)
     planner.plan(moved, s.with_uncertainty(0.3), PAPER)
-    assert planner._plan_jit._cache_size() == before
+    assert decision._plan_jit._cache_size() == before
 
 
 def test_changing_a_number_compiles_nothing_and_the_new_number_is_used():
@@ -162,11 +193,11 @@ def test_changing_a_number_compiles_nothing_and_the_new_number_is_used():
     is bit for bit that of a program compiled with the numbers as constants."""
     s = load("paper-fig4b")
     planner.plan(s.belief, s, RISK)
-    before = planner._plan_jit._cache_size()
+    before = decision._plan_jit._cache_size()
     config = dataclasses.replace(RISK, k_sigma=2.5, risk_weight=4.0, first_arc_span=3.0)
     d = planner.plan(s.belief, s, config)
-    assert planner._plan_jit._cache_size() == before
-    args = planner._boundary(s.belief, s, config)
+    assert decision._plan_jit._cache_size() == before
+    args = decision._boundary(s.belief, s, config)
     folded = jax.jit(lambda b, s_, t: planner.plan_core(b, s_, config, t))(*args[:2], args[3])
     assert not np.array_equal(d.controls, planner.plan(s.belief, s, RISK).controls)
     for a, b in zip(jax.tree.leaves(d), jax.tree.leaves(folded), strict=True):
@@ -189,7 +220,7 @@ def test_vmap_over_beliefs_equals_a_loop():
     s = load("paper-fig4a")
     means = s.start[None, :] + jnp.array([[0.0, 0.0, 0.0], [0.2, -0.1, 0.1], [-0.3, 0.2, -0.2]])
     covs = jnp.broadcast_to(s.start_cov, (3, 3, 3))
-    _, traced, _, _ = planner._boundary(s.belief, s, PAPER)
+    _, traced, _, _ = decision._boundary(s.belief, s, PAPER)
 
     def one_plan(m, c, s_):
         return planner.plan_core(jaxnav.Belief(m, c), s_, PAPER)

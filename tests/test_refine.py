@@ -1,4 +1,4 @@
-"""Gradient refinement (jaxnav.refine): gradients, clearance, acceptance rule, dtypes.
+"""Gradient refinement (jaxnav.planner.refine): gradients, clearance, acceptance rule, dtypes.
 
 Compile budget: every world here has the same number M of obstacles (the largest count of
 the paper worlds used; smaller worlds are padded with obstacles 1 km away, which change no
@@ -15,10 +15,10 @@ import pytest
 from helpers import FINITE_DIFF, pad, uniform_world
 
 from jaxnav import belief as belief_lib
-from jaxnav import planner, refine, scenarios, scoring
+from jaxnav import planner, scenarios
 from jaxnav import reeds_shepp as rs
-from jaxnav import reward as reward_lib
-from jaxnav.planner import PlannerConfig, RefineConfig
+from jaxnav.planner import PlannerConfig, RefineConfig, refine, scoring
+from jaxnav.planner import reward as reward_lib
 from jaxnav.status import Status
 
 G = 32

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from helpers import FINITE_DIFF, assert_close, tol
 
-from jaxnav.reward import (
+from jaxnav.planner.reward import (
     ELLIPSE_VARIANTS,
     make_reward_params,
     obstacle_margin,

@@ -1,4 +1,4 @@
-"""jaxnav.risk against an independent NumPy Monte Carlo of the true (nonlinear) system.
+"""jaxnav.planner.risk against an independent NumPy Monte Carlo of the true (nonlinear) system.
 
 The true system: start pose x0 ~ N(b.mean, b.cov); each step draws ONE actuator error
 w ~ N(0, Q), added to every piece's twist with the gains of the noise model; exact arc motion;
@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 
 import jaxnav
-from jaxnav import planner, risk, scenarios
+from jaxnav import planner, scenarios
 from jaxnav.belief import Belief
+from jaxnav.planner import risk
 
 DT = 1.0
 M_OBS = 38  # obstacles of every world in the Monte Carlo tests (paper-fig4's count; padded)

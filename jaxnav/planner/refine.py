@@ -19,12 +19,12 @@ from jax import lax
 from jaxtyping import Array, Bool, Float
 
 from jaxnav import reeds_shepp as rs
-from jaxnav import reward as reward_lib
-from jaxnav import scoring
 from jaxnav.belief import Belief
-from jaxnav.config import PlannerConfig, RefineConfig
+from jaxnav.planner import reward as reward_lib
+from jaxnav.planner import scoring
+from jaxnav.planner.config import PlannerConfig, RefineConfig
+from jaxnav.planner.scoring import Decision
 from jaxnav.scenarios import Scenario
-from jaxnav.scoring import Decision
 from jaxnav.status import Status
 
 __all__ = [
@@ -61,7 +61,7 @@ class RefineResult(NamedTuple):
         losses: loss before each optimiser step (``RefineConfig.steps``,).
         loss_before: loss of the original path.
         loss_after: loss of the proposal.
-        scores: :class:`jaxnav.scoring.Scores` (no candidate axis) of the returned path.
+        scores: :class:`jaxnav.planner.scoring.Scores` (no candidate axis) of the returned path.
         terminal_error: :func:`terminal_error` of the returned path.
     """
 

@@ -17,12 +17,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from jaxnav import candidates as cand
 from jaxnav import costtogo as ctg
 from jaxnav import dynamics
 from jaxnav import reeds_shepp as rs
-from jaxnav import reward as reward_lib
-from jaxnav import risk as risk_lib
 from jaxnav._checks import (
     check_bool,
     check_choice,
@@ -30,6 +27,9 @@ from jaxnav._checks import (
     check_number,
     register_config,
 )
+from jaxnav.planner import candidates as cand
+from jaxnav.planner import reward as reward_lib
+from jaxnav.planner import risk as risk_lib
 
 __all__ = [
     "COSTS_TO_GO",
@@ -60,7 +60,7 @@ def _optax_names() -> tuple[str, ...]:
 
 @dataclasses.dataclass(frozen=True)
 class RefineConfig:
-    """Settings of the optax refinement of the selected candidate (:mod:`jaxnav.refine`).
+    """Settings of the optax refinement of the selected candidate (:mod:`jaxnav.planner.refine`).
 
     Static: ``steps``, ``optimizer``; traced: the rest.
 
@@ -115,7 +115,7 @@ class PlannerConfig:
             reproduced at 1024, ``jaxnav.sweep.VARIANTS``).
         first_arc_span: heading range of the duration grid, radians: family "words" varies
             each first arc by ±span/2 around its own, family "arc" from 0 to span.
-        families: candidate families (:data:`jaxnav.candidates.FAMILIES`); default: all
+        families: candidate families (:data:`jaxnav.planner.candidates.FAMILIES`); default: all
             three for rule ``"chance"``, ``("words", "arc")`` (the paper's) for the others.
         rule: selection rule, one of :data:`RULES`.
         cost_to_go: rule ``"chance"``'s time from the horizon's end to the goal, one of
@@ -123,7 +123,7 @@ class PlannerConfig:
             obstacles, heading- and reverse-aware) or ``"reeds-shepp"`` (obstacle-blind).
         lattice: resolution and costs of the cost-to-go table (:class:`~jaxnav.costtogo.Lattice`).
         risk_budget: rule ``"chance"``: the largest collision probability (the bound of
-            :func:`jaxnav.risk.collision_bound` over the horizon) a decision may take, in
+            :func:`jaxnav.planner.risk.collision_bound` over the horizon) a decision may take, in
             (0, 1]. Default 0.01: measured in closed loop (README), the rate of collisions
             per episode stays below 1 % because only the first of the N steps is executed
             before the next decision, and the bound exceeds the true probability.
@@ -145,7 +145,7 @@ class PlannerConfig:
         ellipse: reward ellipse, ``"diag"`` (paper) or ``"full"`` (Mahalanobis).
         k_sigma: ellipse boundary in standard deviations (paper: 1).
         fallback: decision when nothing is feasible, one of :data:`FALLBACKS`.
-        refine: the optax refinement of :mod:`jaxnav.refine` on the selected candidate,
+        refine: the optax refinement of :mod:`jaxnav.planner.refine` on the selected candidate,
             with these settings (:class:`RefineConfig`); ``None`` (default): none.
     """
 

@@ -1,16 +1,16 @@
 r"""One decision (Algorithm 1, ``docs/method.md`` §3.2b): score every candidate, select, report.
 
-``plan(belief, scenario, config)`` builds the candidates of :mod:`jaxnav.candidates` from the
-belief mean to the goal, predicts the N-step beliefs of all of them with
+``plan(belief, scenario, config)`` builds the candidates of :mod:`jaxnav.planner.candidates`
+from the belief mean to the goal, predicts the N-step beliefs of all of them with
 :func:`jaxnav.belief.rollout` (one vmap), scores them with the reward (13) of
-:mod:`jaxnav.reward`, and applies a selection rule:
+:mod:`jaxnav.planner.reward`, and applies a selection rule:
 
 ``"chance"`` (default)
     A chance constraint on the collision probability: among candidates whose bound
-    :func:`jaxnav.risk.collision_bound` over the whole horizon (between step ends included)
+    :func:`jaxnav.planner.risk.collision_bound` over the whole horizon (between step ends included)
     is ≤ ``risk_budget`` and whose first step moves, the least ``progress``: the time driven
     within the horizon plus the cost-to-go from the predicted mean at the horizon's end
-    (:func:`jaxnav.scoring.progress`: the lattice table's, or the Reeds-Shepp time); ties
+    (:func:`jaxnav.planner.scoring.progress`: the lattice table's, or the Reeds-Shepp time); ties
     to the lower risk. The bound, most of a decision's cost, is taken in ascending
     progress and only until the decision is settled (``risk_chunk``). When none is
     within budget but standing still (braked) is, the
@@ -28,7 +28,7 @@ belief mean to the goal, predicts the N-step beliefs of all of them with
     :mod:`jaxnav.baseline` does sequentially, evaluated here on the same grid at once.
 ``"risk"``
     Among candidates with reward ≥ 0 that reach the goal, the least
-    ``length + risk_weight / margin`` (``margin`` = :func:`jaxnav.reward.obstacle_margin`,
+    ``length + risk_weight / margin`` (``margin`` = :func:`jaxnav.planner.reward.obstacle_margin`,
     > 1 outside every inflated ellipse): short paths that keep away from obstacles.
 
 For the reward rules, when no candidate passes, the status is ``NO_FEASIBLE`` (the paper
@@ -46,15 +46,16 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, Bool, Float
 
 from jaxnav import belief as belief_lib
-from jaxnav import candidates as cand
 from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
-from jaxnav import refine as refine_lib
 from jaxnav.belief import Belief
-from jaxnav.config import (
+from jaxnav.planner import candidates as cand
+from jaxnav.planner import refine as refine_lib
+from jaxnav.planner import rules
+from jaxnav.planner.config import (
     COSTS_TO_GO,
     FALLBACKS,
     RULES,
@@ -63,8 +64,7 @@ from jaxnav.config import (
     num_candidates,
     uses_table,
 )
-from jaxnav.scenarios import Scenario, check_scenario
-from jaxnav.scoring import (
+from jaxnav.planner.scoring import (
     Decision,
     Scores,
     horizon_risk,
@@ -74,6 +74,7 @@ from jaxnav.scoring import (
     score_controls,
     score_path,
 )
+from jaxnav.scenarios import Scenario, check_scenario
 from jaxnav.status import Status
 
 __all__ = [
@@ -100,27 +101,6 @@ class _Picked(NamedTuple):
     beliefs: Belief
     reward: Array
     risk: Array
-
-
-def _tie_limit(best: Float[Array, ""]) -> Float[Array, ""]:
-    """The largest value that ties with ``best`` to rounding (+inf when ``best`` is)."""
-    return best + 64 * jnp.finfo(best.dtype).eps * (1 + jnp.abs(best))
-
-
-def _lexmin(mask: Bool[Array, " C"], primary, secondary) -> Int[Array, ""]:
-    """Index of the least ``primary`` among ``mask``, ties (to rounding) by ``secondary``."""
-    inf = jnp.asarray(jnp.inf, primary.dtype)
-    p = jnp.where(mask, primary, inf)
-    return jnp.argmin(jnp.where(mask & (p <= _tie_limit(jnp.min(p))), secondary, inf))
-
-
-def _select_sequential(feasible, s: Scores, offsets) -> Int[Array, ""]:
-    """Algorithm 1 on one word's grid: nearest feasible duration on each side, then nearest."""
-    big = jnp.iinfo(jnp.int32).max
-    up = jnp.argmin(jnp.where(feasible & (offsets >= 0), offsets, big))
-    down = jnp.argmax(jnp.where(feasible & (offsets < 0), offsets, -big))
-    both = jnp.zeros_like(feasible).at[up].set(feasible[up]).at[down].set(feasible[down])
-    return jnp.where(feasible[up] & (offsets[up] == 0), up, _lexmin(both, s.distance, s.length))
 
 
 def _candidates(b: Belief, scenario: Scenario, config: PlannerConfig, table=None):
@@ -165,27 +145,9 @@ def _standstill(paths: rs.Path) -> rs.Path:
     return jax.tree.map(lambda a: jnp.zeros_like(a[0]), paths)
 
 
-def _split_last(tree):
-    """(every row but the last, the last row) of a batched pytree."""
-    return jax.tree.map(lambda a: a[:-1], tree), jax.tree.map(lambda a: a[-1], tree)
-
-
 def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
     """Candidates whose first step drives somewhere (a zero first step is standing still)."""
     return jnp.sum(jnp.abs(us[:, 0, :, 0]) * us[:, 0, :, 2], axis=-1) > 0
-
-
-def _select_chance(usable, risk, progress, stop_risk, config: PlannerConfig):
-    """Rule "chance" among the ``usable`` candidates (valid, first step moving), given their
-    ``risk`` (+inf where not bounded) and ``progress``: (index, feasible mask, any feasible,
-    stop instead of the index, wait)."""
-    feasible = usable & (risk <= config.risk_budget)
-    any_feasible = jnp.any(feasible)
-    safest = _lexmin(usable, risk, progress)
-    index = jnp.where(any_feasible, _lexmin(feasible, progress, risk), safest)
-    stop = ~any_feasible & ((stop_risk <= risk[safest]) | ~jnp.any(usable))
-    wait = ~any_feasible & (stop_risk <= config.risk_budget)
-    return index, feasible, any_feasible, stop | wait, wait
 
 
 def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfig, table, settle):
@@ -232,7 +194,7 @@ def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfi
         left = usable & ~bounded
         best = jnp.min(jnp.where(usable & (risk <= config.risk_budget), prog, inf))
         upcoming = jnp.min(jnp.where(left, prog, inf))
-        return ~jnp.any(left) | (upcoming > _tie_limit(best)) | settle
+        return ~jnp.any(left) | (upcoming > rules.tie_limit(best)) | settle
 
     def one_pass(carry):
         bounded, done = carry
@@ -283,7 +245,7 @@ def plan_core(
         usable, risk, prog, us, picked_at, still = _score_chance(
             b, cs, scenario, config, table, at_goal | ~jnp.asarray(used)
         )
-        index, feasible, any_feasible, stop_fallback, wait = _select_chance(
+        index, feasible, any_feasible, stop_fallback, wait = rules.select_chance(
             usable, risk, prog, still.risk, config
         )
         picked = _Picked(us[index], *picked_at(index))
@@ -296,18 +258,18 @@ def plan_core(
         still = _Picked(still.controls, still.beliefs, still.reward, still.risk)
         feasible = cs.valid & (s.reward >= 0)
         if config.rule == "sequential":
-            index = _select_sequential(feasible, s, cs.offset)
+            index = rules.select_sequential(feasible, s, cs.offset)
         elif config.rule == "risk":
             weight = config.risk_weight / jnp.maximum(s.margin, jnp.finfo(dtype).tiny)
-            index = _lexmin(feasible & cs.reaches_goal, s.length + weight, s.distance)
+            index = rules.lexmin(feasible & cs.reaches_goal, s.length + weight, s.distance)
         else:
-            index = _lexmin(feasible, s.distance, s.length)
+            index = rules.lexmin(feasible, s.distance, s.length)
         any_feasible = feasible[index]
         if config.rule == "risk":
             any_feasible = jnp.any(feasible & cs.reaches_goal)
         if config.fallback == "best":
             best = jnp.max(jnp.where(cs.valid, s.reward, -jnp.inf))
-            fallback_index = _lexmin(cs.valid & (s.reward >= best), s.distance, s.length)
+            fallback_index = rules.lexmin(cs.valid & (s.reward >= best), s.distance, s.length)
             index = jnp.where(any_feasible, index, fallback_index)
         stop_fallback = ~any_feasible & (config.fallback == "stop")
         wait = jnp.zeros((), bool)

@@ -2,7 +2,7 @@
 
 Written for ONE path (:func:`score_path`) and vmapped over the candidates (:func:`score`);
 :mod:`jaxnav.planner` selects among the :class:`Scores` and reports a :class:`Decision`,
-:mod:`jaxnav.refine` improves one.
+:mod:`jaxnav.planner.refine` improves one.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from jaxtyping import Array, Float, Int
 from jaxnav import belief as belief_lib
 from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
-from jaxnav import reward as reward_lib
-from jaxnav import risk as risk_lib
 from jaxnav.belief import Belief
-from jaxnav.config import PlannerConfig, lattice_progress
+from jaxnav.planner import reward as reward_lib
+from jaxnav.planner import risk as risk_lib
+from jaxnav.planner.config import PlannerConfig, lattice_progress
 from jaxnav.scenarios import Scenario
 
 __all__ = [
@@ -43,7 +43,7 @@ class Decision(NamedTuple):
         controls: (N, P, 3) pieces (v, ω, fraction of dt) for the whole horizon; execute
             ``controls[0]`` now (P = 7: the 6 path segments and an idle piece).
         path: the selected path (steer (6,), signed lengths (6,), word of its RS part).
-        family: candidate family index (:data:`jaxnav.candidates.FAMILIES`).
+        family: candidate family index (:data:`jaxnav.planner.candidates.FAMILIES`).
         first_arc: the selected first-arc duration, seconds.
         reward: reward (13) of the returned controls.
         beliefs: the N predicted beliefs of the returned controls.
@@ -52,7 +52,7 @@ class Decision(NamedTuple):
         status: a :class:`jaxnav.status.Status` code.
         reference: the Reeds-Shepp optimum from the mean (the paper's planner path).
         reference_first_arc: its first-arc duration, seconds.
-        risk: the collision bound (:func:`jaxnav.risk.collision_bound`) of the returned
+        risk: the collision bound (:func:`jaxnav.planner.risk.collision_bound`) of the returned
             controls over the horizon, whatever the rule.
     """
 
@@ -85,7 +85,7 @@ class Scores(NamedTuple):
     """Per-candidate predictions and scores (C leading axis).
 
     ``distance``: predicted mean after N steps to the goal position; ``length``: the path's
-    length; ``margin``: :func:`jaxnav.reward.obstacle_margin`; ``risk``: the collision bound
+    length; ``margin``: :func:`jaxnav.planner.reward.obstacle_margin`; ``risk``: the collision bound
     over the horizon (0 where not computed); ``progress``: the time driven within the
     horizon plus the cost-to-go from the horizon's end (:func:`progress`), seconds.
     """
