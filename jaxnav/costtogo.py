@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from jaxnav.scenarios import Scenario, check_scenario
+from jaxnav.scenarios import Scenario, check_scenario, immutable_and_checked
 
 __all__ = [
     "PRIMITIVES",
@@ -146,9 +146,12 @@ class CostToGo:
         return self.values.shape[0]
 
     def astype(self, dtype) -> CostToGo:
-        """The same table with its real-valued arrays in ``dtype`` (key kept in float64)."""
+        """The same table with its real-valued arrays in ``dtype`` (key kept in float64);
+        itself if they are."""
         names = ("values", "clearance", "origin", "cell", "sigma", "band_weight", "v_max")
         names = (*names, "turning_radius", "goal", "goal_eps")
+        if all(getattr(self, n).dtype == jnp.dtype(dtype) for n in names):
+            return self
         return dataclasses.replace(self, **{n: getattr(self, n).astype(dtype) for n in names})
 
 
@@ -528,12 +531,22 @@ def _cached(fingerprint: bytes, scenario_box, lattice: Lattice) -> CostToGo:
 def table_for(scenario: Scenario, lattice: Lattice | None = None) -> CostToGo:
     """:func:`build`, memoised on the world and lattice (for ``plan`` without a table)."""
     lattice = Lattice() if lattice is None else lattice
+    last = _last_table[0]
+    if last is not None and last[0] is scenario and last[1] == lattice:
+        return last[2]  # the same scenario object as the last call (a loop of decisions)
     check_scenario(scenario)
     extent = _extent(scenario, lattice)
     cell = _cell_size(extent, lattice)
     key = _key(scenario, band_sigma(scenario, lattice), cell, lattice)
     fingerprint = key.tobytes() + repr((extent, str(scenario.start.dtype))).encode()
-    return _cached(fingerprint, _Box(scenario), lattice)
+    table = _cached(fingerprint, _Box(scenario), lattice)
+    if immutable_and_checked(scenario):  # then the same object is the same world next time
+        _last_table[0] = (scenario, lattice, table)
+    return table
+
+
+_last_table: list = [None]
+"""(scenario, lattice, table) of the last :func:`table_for` call on an immutable scenario."""
 
 
 class _Box(tuple):

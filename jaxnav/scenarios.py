@@ -57,6 +57,7 @@ __all__ = [
     "builtin_names",
     "check_scenario",
     "from_dict",
+    "immutable_and_checked",
     "load",
     "make_scenario",
     "save",
@@ -143,7 +144,9 @@ class Scenario:
         return dataclasses.replace(self, name="scenario", bounds=None)
 
     def astype(self, dtype) -> Scenario:
-        """The same scenario with every array field cast to ``dtype``."""
+        """The same scenario with every array field cast to ``dtype`` (itself if they are)."""
+        if all(getattr(self, f).dtype == jnp.dtype(dtype) for f in _DATA_FIELDS):
+            return self
         fields = {f: getattr(self, f).astype(dtype) for f in _DATA_FIELDS}
         return dataclasses.replace(self, **fields)
 
@@ -386,6 +389,8 @@ def check_scenario(scenario: Scenario) -> None:
     """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    if scenario is _last_checked[0]:  # a decision loop passes one scenario again and again
+        return
     _noise_model("scenario.noise_model", scenario.noise_model)
     m = jnp.shape(scenario.obstacles)[0] if jnp.ndim(scenario.obstacles) == 2 else None
     shapes = {
@@ -417,6 +422,19 @@ def check_scenario(scenario: Scenario) -> None:
         raise ValueError("scenario.obstacle_radii must be >= 0")
     for field, dim in (("start_cov", 3), ("Q", 2), ("R", 3)):
         check_covariance(f"scenario.{field}", getattr(scenario, field), dim)
+    # JAX arrays cannot change, so a scenario made of them passes again (NumPy ones could)
+    if all(isinstance(leaf, jax.Array) for leaf in leaves):
+        _last_checked[0] = scenario
+
+
+_last_checked: list[Scenario | None] = [None]
+"""The last scenario of JAX arrays that passed :func:`check_scenario`."""
+
+
+def immutable_and_checked(scenario: Scenario) -> bool:
+    """Whether ``scenario`` is the last one to pass :func:`check_scenario` and holds only
+    JAX arrays (which cannot change): memos keyed on the object itself are then safe."""
+    return scenario is _last_checked[0]
 
 
 # The keys each table of a scenario file may hold (anything else is a typo, refused).

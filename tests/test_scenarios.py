@@ -1,5 +1,7 @@
 """Scenario container: validation, uncertainty knob, TOML round trip, pytree behaviour."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -74,3 +76,33 @@ def test_astype_and_default_dtype():
 def test_no_obstacles_is_allowed():
     s = build(obstacles=[])
     assert s.obstacles.shape == (0, 2) and s.obstacle_radii.shape == (0,)
+
+
+def test_a_scenario_of_numpy_arrays_is_checked_again_after_it_changes():
+    # check_scenario skips a scenario it passed before only when its arrays cannot change
+    s = scenarios.load("paper-fig4a")
+    scenarios.check_scenario(s)
+    assert scenarios.immutable_and_checked(s)
+    mutable = dataclasses.replace(s, obstacles=np.array(s.obstacles))
+    scenarios.check_scenario(mutable)
+    assert not scenarios.immutable_and_checked(mutable)
+    mutable.obstacles[0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"scenario\.obstacles"):
+        scenarios.check_scenario(mutable)
+
+
+def test_the_planner_memo_keeps_one_table_per_scenario_object_and_rebuilds_a_changed_one():
+    from jaxnav import costtogo
+
+    s = scenarios.load("paper-fig4a")
+    table = costtogo.table_for(s)
+    assert costtogo.table_for(s) is table
+    assert s.astype(s.start.dtype) is s and table.astype(table.values.dtype) is table
+    mutable = dataclasses.replace(s, obstacles=np.array(s.obstacles))
+    assert costtogo.table_for(mutable) is table  # the same world: the memo by its contents
+    mutable.obstacles[:] += 0.5  # moved in place: another world, another table
+    moved = costtogo.table_for(mutable)
+    assert moved is not table
+    costtogo.check_table(moved, mutable)
+    with pytest.raises(ValueError, match="another map"):
+        costtogo.check_table(table, mutable)
