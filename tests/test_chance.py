@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import PADDED_OBSTACLES, padded, uniform_world
+from helpers import PADDED_OBSTACLES, blocked_world, padded, uniform_world
 
 import jaxnav
 from jaxnav import dynamics, planner, scenarios
@@ -192,14 +192,18 @@ def test_bad_risk_substeps_is_refused():
         PlannerConfig(risk_substeps=0)
 
 
+# Every rule brakes when nothing is feasible. Algorithm 1 at tests/test_closed_loop.CONFIG in
+# that module's blocked world compiles the program of its blocked-start episode (additive).
+BRAKING = PlannerConfig(num_durations=32, rule="sequential")
+
+
 @pytest.mark.parametrize("noise", dynamics.NOISE_MODELS)
 def test_a_braked_vehicle_holds_its_true_pose_in_closed_loop(noise):
     """Nothing is feasible, the fallback (standing still) is executed three times: with the
     actuator noise drawn every step, the true pose does not move at all."""
-    angles = np.linspace(0, 2 * np.pi, PADDED_OBSTACLES, endpoint=False)
-    ring = 0.6 * np.column_stack([np.cos(angles), np.sin(angles)])
-    s = dataclasses.replace(world(ring, goal=(4.0, 0.0, 0.0), sigma=0.1), noise_model=noise)
-    ep = jaxnav.simulate(jax.random.key(1), s, CHANCE, max_steps=3, stop_on_infeasible=False)
+    s = dataclasses.replace(blocked_world(), noise_model=noise)
+    ep = jaxnav.simulate(jax.random.key(1), s, BRAKING, max_steps=3, stop_on_infeasible=False)
+    assert np.all(np.asarray(ep.statuses[:3]) == Status.NO_FEASIBLE)
     poses = np.asarray(ep.true_poses)
     np.testing.assert_array_equal(poses, np.broadcast_to(poses[0], poses.shape))
     assert not bool(ep.metrics.collision)

@@ -120,12 +120,12 @@ def test_blocked_start_ends_with_no_feasible_or_keeps_the_fallback():
     assert Outcome(int(ep.metrics.outcome)) == Outcome.NO_FEASIBLE
     assert int(ep.metrics.steps) == 0 and int(ep.statuses[0]) == Status.NO_FEASIBLE
     kept = sim.simulate(jax.random.key(1), s, CONFIG, max_steps=MAX_STEPS, stop_on_infeasible=False)
-    # the fallback (stand still) is executed: the velocity error alone moves the vehicle
+    # the fallback (stand still, braked) is executed to the step limit, and nothing moves
     statuses = np.asarray(kept.statuses[: int(kept.metrics.steps)])
-    assert np.all(statuses == Status.NO_FEASIBLE) and len(statuses) > 0
-    assert int(kept.metrics.outcome) in (Outcome.STEP_LIMIT, Outcome.COLLISION)
-    if int(kept.metrics.outcome) == Outcome.STEP_LIMIT:
-        assert int(kept.metrics.steps) == MAX_STEPS
+    assert np.all(statuses == Status.NO_FEASIBLE) and len(statuses) == MAX_STEPS
+    assert int(kept.metrics.outcome) == Outcome.STEP_LIMIT
+    poses = np.asarray(kept.true_poses)
+    np.testing.assert_array_equal(poses, np.broadcast_to(poses[0], poses.shape))
 
 
 def test_float32_scenario_runs_in_float32():

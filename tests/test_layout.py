@@ -51,9 +51,9 @@ def test_no_module_imports_in_a_circle():
         state[m] = 1
         for n in sorted(graph[m]):
             if state.get(n) == 1:
-                cycle.extend(stack[stack.index(n) :] + [n])
+                cycle.extend([*stack[stack.index(n) :], n])
                 return True
-            if n not in state and visit(n, stack + [n]):
+            if n not in state and visit(n, [*stack, n]):
                 return True
         state[m] = 2
         return False
