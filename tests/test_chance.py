@@ -71,13 +71,37 @@ def test_chance_picks_the_least_progress_within_budget_brute_force():
     )
 
 
+# The search in progress order, 16 bounds a pass (the first screen after 4 passes without
+# a feasible one: rank 64 on), and every candidate bounded in one pass.
+PASSES = dataclasses.replace(CHANCE, risk_chunk=16)
+FULL = dataclasses.replace(CHANCE, risk_chunk=None)
+
+
+def first_feasible_rank(s):
+    """The place in progress order of the first candidate within budget (None: none)."""
+    cs, sc = planner.evaluate(s.belief, s, CHANCE)
+    usable = np.asarray(cs.valid) & np.asarray(decision._moves_first(sc.controls))
+    feasible = usable & (np.asarray(sc.risk) <= CHANCE.risk_budget)
+    by_progress = np.argsort(np.where(usable, np.asarray(sc.progress), np.inf), kind="stable")
+    ranks = np.flatnonzero(feasible[by_progress])
+    return (int(ranks[0]) if ranks.size else None), int(feasible.sum())
+
+
+def assert_same_decision(a, b):
+    for field in scoring.Decision._fields:
+        if field != "num_feasible":
+            for x, y in zip(
+                jax.tree.leaves(getattr(a, field)), jax.tree.leaves(getattr(b, field)), strict=True
+            ):
+                np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=field)
+
+
 def test_the_search_in_progress_order_decides_as_bounding_every_candidate():
-    """Bounds taken 32 at a time in progress order against every bound in one pass: the
+    """Bounds taken 16 at a time in progress order against every bound in one pass: the
     same decision bit for bit, on worlds whose first feasible candidate in progress order
     lies in the first pass and several passes on; ``num_feasible`` counts those bounded,
     and in one pass equals the count over every candidate's own bound."""
-    passes = dataclasses.replace(CHANCE, risk_chunk=32)
-    full = dataclasses.replace(CHANCE, risk_chunk=None)
+    passes, full = PASSES, FULL
     ranks = []
     for points, sigma in (
         ([[2.0, 2.0]], 0.1),  # off the way
@@ -85,23 +109,42 @@ def test_the_search_in_progress_order_decides_as_bounding_every_candidate():
     ):
         s = world(points, goal=(4.0, 0.0, 0.0), sigma=sigma)
         ordered, every = planner.plan(s.belief, s, passes), planner.plan(s.belief, s, full)
-        for field in scoring.Decision._fields:
-            if field != "num_feasible":
-                for a, b in zip(
-                    jax.tree.leaves(getattr(ordered, field)),
-                    jax.tree.leaves(getattr(every, field)),
-                    strict=True,
-                ):
-                    np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=field)
-        cs, sc = planner.evaluate(s.belief, s, CHANCE)
-        usable = np.asarray(cs.valid) & np.asarray(decision._moves_first(sc.controls))
-        feasible = usable & (np.asarray(sc.risk) <= CHANCE.risk_budget)
-        assert int(every.num_feasible) == feasible.sum() > 0
-        assert 0 < int(ordered.num_feasible) < feasible.sum()
-        by_progress = np.argsort(np.where(usable, np.asarray(sc.progress), np.inf), kind="stable")
-        ranks.append(np.flatnonzero(feasible[by_progress])[0])
-    # the first pass holds standing still and 31 candidates
-    assert min(ranks) < 31 and max(ranks) > 3 * 32
+        assert_same_decision(ordered, every)
+        rank, count = first_feasible_rank(s)
+        assert int(every.num_feasible) == count > 0
+        assert 0 < int(ordered.num_feasible) < count
+        ranks.append(rank)
+    # the first pass holds standing still and 15 candidates
+    assert min(ranks) < 15 and max(ranks) > 3 * 16
+
+
+def ring(radius):
+    """The tests' obstacle count on a circle round the start: a vehicle wedged in."""
+    angles = np.linspace(0, 2 * np.pi, PADDED_OBSTACLES, endpoint=False)
+    return radius * np.column_stack([np.cos(angles), np.sin(angles)])
+
+
+@pytest.mark.parametrize(
+    ("points", "status"),
+    [(ring(0.6), Status.WAIT), (ring(0.45), Status.NO_FEASIBLE), (wall_at(1.0), Status.MODIFIED)],
+    ids=["wait", "none", "late"],
+)
+def test_the_screen_of_first_steps_decides_as_bounding_every_candidate(points, status):
+    """After four passes without a feasible candidate every first step is bounded, and
+    those over budget are not bounded in full: nothing moving is within budget in the ring
+    (standing still is at radius 0.6, not at 0.45), the first feasible candidate comes later
+    behind the wall. The decision, fallback included, is the one of bounding every
+    candidate and of the search without the screen, bit for bit."""
+    s = world(points, goal=(4.0, 0.0, 0.0), sigma=0.1)
+    rank, count = first_feasible_rank(s)
+    assert (rank is None) == (count == 0) and (rank is None or rank >= 4 * 16)  # screened
+    screened = planner.plan(s.belief, s, PASSES)
+    b, traced, _, table = decision._boundary(s.belief, s, PASSES)
+    unscreened = jax.jit(lambda b_, s_: planner.plan_core(b_, s_, PASSES, table, screen=False))
+    every = planner.plan(s.belief, s, FULL)
+    assert Status(int(every.status)) == status
+    assert_same_decision(screened, every)
+    assert_same_decision(screened, unscreened(b, traced))
 
 
 def test_a_bad_risk_chunk_is_refused():

@@ -54,6 +54,7 @@ from jaxnav import reeds_shepp as rs
 from jaxnav.belief import Belief
 from jaxnav.planner import candidates as cand
 from jaxnav.planner import refine as refine_lib
+from jaxnav.planner import risk as risk_lib
 from jaxnav.planner import rules
 from jaxnav.planner.config import (
     COSTS_TO_GO,
@@ -150,7 +151,14 @@ def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
     return jnp.sum(jnp.abs(us[:, 0, :, 0]) * us[:, 0, :, 2], axis=-1) > 0
 
 
-def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfig, table, settle):
+_SCREEN_AFTER = 4
+"""Passes of rule "chance"'s search without a feasible candidate before the first steps are
+screened (:func:`_score_chance`)."""
+
+
+def _score_chance(
+    b: Belief, cs: cand.Candidates, scenario, config: PlannerConfig, table, settle, screen=True
+):
     """Rule "chance"'s scores, the collision bound taken in order of progress.
 
     Every candidate's progress needs only its predicted end pose (the means, cheap); the
@@ -161,6 +169,15 @@ def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfi
     usable one is bounded, or ``settle`` (at the goal, or the decision unused). The
     selection is then that of bounding everything, bit for bit (only ``num_feasible``
     counts fewer); the bound stays +inf where it was not needed.
+
+    ``screen`` (static): when :data:`_SCREEN_AFTER` passes found nothing within the budget
+    (a vehicle wedged in front of a gap), every candidate's first step is bounded at once
+    (a third of the windows: a lower bound of the whole bound). Those already over the
+    budget are settled as infeasible and the search goes on among the rest; if nothing is
+    feasible, the screened-out ones whose lower bound could still make them the least
+    risky are bounded in full, so the fallback is that of bounding everything too. It
+    takes a ``lax.cond`` that skips the screen: leave it off under ``vmap``, which would
+    compute both branches at every pass.
 
     Returns the candidates' usable mask, risk, progress and controls, a function from a
     candidate's index to its beliefs, reward and risk, and standing still's ``_Picked``.
@@ -175,40 +192,88 @@ def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfi
     n = prog.shape[0]  # the candidates, then standing still
     usable = jnp.append(cs.valid & _moves_first(us[:-1]), False)
     k = n if config.risk_chunk is None else min(config.risk_chunk, n)
+    screen = screen and k < n
 
     def bound(u, ell):
         s = score_controls(b, u, ell, scenario, config, True, table)
         return s.beliefs, s.reward, s.risk
 
+    def first_step_bound(u):  # the terms of the first step's windows: a lower bound
+        # (its windows start from b: the step-end belief is not used, b stands in for it)
+        end = jax.tree.map(lambda a: a[None], b)
+        return risk_lib.collision_bound(
+            b, u[:1], config.dt, scenario, config.model, config.risk_substeps, beliefs=end
+        )
+
     inf = jnp.asarray(jnp.inf, prog.dtype)
+    budget = config.risk_budget
+    # over the budget by more than the rounding of a float32 sum of the bound's terms
+    over = budget * (1 + 1e-3)
     # pass order: standing still first, then the unbounded usable ones by progress (an
     # unreachable end's +inf clipped so that they still come before everything bounded)
     urgency = -jnp.minimum(prog, jnp.finfo(prog.dtype).max)
     shapes = jax.eval_shape(bound, us[0], length[0])[0]
     beliefs = jax.tree.map(lambda a: jnp.zeros((n, *a.shape), a.dtype), shapes)
     scores = (beliefs, jnp.zeros(n, prog.dtype), jnp.full((n,), inf))
-    init = (jnp.zeros(n, bool), scores)
+    # (bounded; the first step's bound where screened, else -inf; full passes; screened;
+    # scores)
+    init = (
+        jnp.zeros(n, bool),
+        jnp.full((n,), -inf),
+        jnp.zeros((), jnp.int32),
+        jnp.zeros((), bool),
+        scores,
+    )
+
+    def state(carry):
+        bounded, lower, *_, (_, _, risk) = carry
+        out = usable & ~bounded & (lower > over)  # infeasible, its full bound not taken
+        left = usable & ~bounded & ~out
+        feasible = usable & (risk <= budget)
+        best = jnp.min(jnp.where(feasible, prog, inf))
+        return out, left, jnp.any(feasible), best, risk
+
+    def fallback_open(carry):  # nothing feasible: could a screened-out one be the safest?
+        out, _, _, _, risk = state(carry)
+        safest = jnp.min(jnp.where(usable, risk, inf))
+        least = jnp.min(jnp.where(out, carry[1], inf))
+        stop_certain = risk[-1] <= jnp.minimum(safest, least)
+        return jnp.any(out) & ~stop_certain & (least <= rules.tie_limit(safest))
 
     def settled(carry):
-        bounded, (_, _, risk) = carry
-        left = usable & ~bounded
-        best = jnp.min(jnp.where(usable & (risk <= config.risk_budget), prog, inf))
+        _, left, found, best, _ = state(carry)
         upcoming = jnp.min(jnp.where(left, prog, inf))
-        return ~jnp.any(left) | (upcoming > rules.tie_limit(best)) | settle
+        searched = ~jnp.any(left) | (upcoming > rules.tie_limit(best))
+        return (searched & (found | ~fallback_open(carry))) | settle
 
-    def one_pass(carry):
-        bounded, done = carry
-        order = (
-            jnp.where(usable & ~bounded, urgency, -inf)
-            .at[-1]
-            .set(jnp.where(bounded[-1], -inf, inf))
+    def full_pass(carry):
+        bounded, lower, passes, screened, done = carry
+        out, left, _, _, _ = state(carry)
+        # the search's next ones by progress, else the screened-out ones by their bound
+        order = jnp.where(
+            jnp.any(left), jnp.where(left, urgency, -inf), jnp.where(out, -lower, -inf)
         )
+        order = order.at[-1].set(jnp.where(bounded[-1], -inf, inf))
         rows = lax.top_k(order, k)[1]  # past the usable ones: repeats, same values
         new = jax.vmap(bound)(us[rows], length[rows])
-        return bounded.at[rows].set(True), jax.tree.map(lambda a, b_: a.at[rows].set(b_), done, new)
+        done = jax.tree.map(lambda a, b_: a.at[rows].set(b_), done, new)
+        return bounded.at[rows].set(True), lower, passes + 1, screened, done
+
+    def screen_pass(carry):
+        bounded, _, passes, _, done = carry
+        lower = jnp.where(usable & ~bounded, jax.vmap(first_step_bound)(us), -inf)
+        return bounded, lower, passes, True, done
+
+    def one_pass(carry):
+        if not screen:
+            return full_pass(carry)
+        _, left, found, _, _ = state(carry)
+        due = (carry[2] >= _SCREEN_AFTER) & ~carry[3] & ~found & jnp.any(left)
+        return lax.cond(due, screen_pass, full_pass, carry)
 
     # at least one pass (standing still is always bounded)
-    _, (beliefs, reward, risk) = lax.while_loop(lambda c: ~c[0][-1] | ~settled(c), one_pass, init)
+    carry = lax.while_loop(lambda c: ~c[0][-1] | ~settled(c), one_pass, init)
+    beliefs, reward, risk = carry[-1]
 
     def picked_at(index):  # beliefs, reward and risk of candidate ``index``
         return jax.tree.map(lambda a: a[index], beliefs), reward[index], risk[index]
@@ -229,6 +294,7 @@ def plan_core(
     config: PlannerConfig,
     table: ctg.CostToGo | None = None,
     used: bool | Bool[Array, ""] = True,
+    screen: bool = True,
 ) -> Decision:
     """:func:`plan` without input validation or jit (for use inside other traced code).
 
@@ -236,6 +302,8 @@ def plan_core(
     ``used=False`` (traced) says that the decision will be discarded (a finished episode
     of a batch that still steps): rule "chance"'s search in progress order then stops
     after its first pass, so that it does not hold up the others under vmap.
+    ``screen=False`` (static) leaves out that search's screen of first steps, whose
+    ``lax.cond`` would cost both branches under vmap (the decision is the same).
     """
     dtype = b.mean.dtype
     chance = config.rule == "chance"
@@ -243,7 +311,7 @@ def plan_core(
     at_goal = jnp.sum((b.mean[:2] - scenario.goal[:2]) ** 2) <= scenario.goal_eps
     if chance:
         usable, risk, prog, us, picked_at, still = _score_chance(
-            b, cs, scenario, config, table, at_goal | ~jnp.asarray(used)
+            b, cs, scenario, config, table, at_goal | ~jnp.asarray(used), screen
         )
         index, feasible, any_feasible, stop_fallback, wait = rules.select_chance(
             usable, risk, prog, still.risk, config
