@@ -648,9 +648,10 @@ SECTIONS["reeds_shepp"] = bench_reeds_shepp
 
 
 def bench_sweep(seeds: int = 100, chunk: int = 10, max_steps: int = 30, tasks: int = 200) -> None:
-    """Wall time and episodes/s of one sweep grid (float32, the paper's Algorithm 1 on
-    paper-fig4a and paper-fig5 at σ 0.1 and 0.2) in this process and on
-    ``jaxnav.sweep.local_cluster(2)``, with the CPU seconds this process spent.
+    """Wall time and episodes/s of one sweep grid (float32, paper-fig4a and paper-fig5 at
+    σ 0.1 and 0.2) in this process and on ``jaxnav.sweep.local_cluster(2)``, with the CPU
+    seconds this process spent: for the paper's Algorithm 1 (1,024 candidates, a
+    millisecond a decision) and for the default config (rule "chance", several).
 
     Each runs twice into fresh folders: "first" traces and compiles (the workers find the
     XLA programs that this process put in the persistent cache just before, so theirs is
@@ -668,12 +669,10 @@ def bench_sweep(seeds: int = 100, chunk: int = 10, max_steps: int = 30, tasks: i
     episodes = 2 * 2 * seeds
     folder = Path(tempfile.mkdtemp(prefix="jaxnav-bench-sweep-"))
 
-    def timed(name, executor=None):
+    def timed(name, variant, executor=None):
         t0, cpu0 = time.perf_counter(), time.process_time()
         scenarios = ["paper-fig4a", "paper-fig5"]
-        sweep.run(
-            folder / name, scenarios, ["algorithm1"], **grid, progress=False, executor=executor
-        )
+        sweep.run(folder / name, scenarios, [variant], **grid, progress=False, executor=executor)
         return time.perf_counter() - t0, time.process_time() - cpu0
 
     with (
@@ -682,30 +681,41 @@ def bench_sweep(seeds: int = 100, chunk: int = 10, max_steps: int = 30, tasks: i
         distributed.Client(cluster) as client,
         client.get_executor(pure=False) as executor,
     ):
-        here = {"first": timed("here-first"), "again": timed("here-again")}
-        there = {"first": timed("dask-first", executor), "again": timed("dask-again", executor)}
+        runs = {}
+        for variant in ("algorithm1", "default"):
+            for where, ex in (("here", None), ("dask", executor)):
+                for when in ("first", "again"):
+                    runs[variant, where, when] = timed(f"{variant}-{where}-{when}", variant, ex)
         t0 = time.perf_counter()
         for future in [executor.submit(int) for _ in range(tasks)]:
             future.result()
         per_task = (time.perf_counter() - t0) / tasks
         round_trip = median_seconds(lambda: executor.submit(int).result(), repeats=21)
-    data = {p.name: (p / sweep.EPISODES).read_bytes() for p in folder.iterdir()}
-    assert len(set(data.values())) == 1, "the rows differ between runs"
-    print(f"grid: {episodes} episodes (Algorithm 1, 1,024 candidates, float32), chunks of {chunk}")
-    for when in ("first", "again"):
-        (t_here, cpu_here), (t_there, _) = here[when], there[when]
-        print(
-            f"{when:>5}: in-process {t_here:.1f} s ({episodes / t_here:.1f} episodes/s, "
-            f"{cpu_here / t_here:.2f} cores busy), 2 Dask workers {t_there:.1f} s "
-            f"({episodes / t_there:.1f} episodes/s): {t_here / t_there:.2f}x"
-        )
-        report(
-            "sweep",
-            f"{episodes} episodes, 2 Dask workers, {when}",
-            f"{t_there:.1f} s",
-            f"in-process {t_here:.1f} s ({cpu_here / t_here:.2f} cores busy)",
-            f"{t_here / t_there:.2f}×",
-        )
+    for variant in ("algorithm1", "default"):
+        data = {
+            (folder / f"{variant}-{w}-{n}" / sweep.EPISODES).read_bytes()
+            for w in ("here", "dask")
+            for n in ("first", "again")
+        }
+        assert len(data) == 1, f"the rows of {variant} differ between runs"
+        print(f"grid: {episodes} episodes ({variant}, float32), chunks of {chunk}")
+        for when in ("first", "again"):
+            (t_here, cpu_here), (t_there, _) = (
+                runs[variant, "here", when],
+                runs[variant, "dask", when],
+            )
+            print(
+                f"{when:>5}: in-process {t_here:.1f} s ({episodes / t_here:.1f} episodes/s, "
+                f"{cpu_here / t_here:.2f} cores busy), 2 Dask workers {t_there:.1f} s "
+                f"({episodes / t_there:.1f} episodes/s): {t_here / t_there:.2f}x"
+            )
+            report(
+                "sweep",
+                f"{episodes} episodes, `{variant}`, 2 Dask workers, {when}",
+                f"{t_there:.1f} s",
+                f"in-process {t_here:.1f} s ({cpu_here / t_here:.2f} cores busy)",
+                f"{t_here / t_there:.2f}×",
+            )
     print(
         f"overhead per task on the cluster: {per_task * 1e3:.2f} ms over {tasks} empty tasks, "
         f"{round_trip * 1e3:.2f} ms for one round trip; rows byte-identical: yes"
