@@ -9,42 +9,16 @@ on the arc lengths) -> :mod:`~jaxnav.planner.decision` (``plan``: all of it, jit
 """
 
 from jaxnav.planner import candidates, config, decision, refine, reward, risk, rules, scoring
-from jaxnav.planner.decision import (
-    COSTS_TO_GO,
-    FALLBACKS,
-    RULES,
-    Decision,
-    PlannerConfig,
-    RefineConfig,
-    evaluate,
-    evaluate_core,
-    num_candidates,
-    plan,
-    plan_core,
-    resolve_table,
-    uses_table,
-)
+from jaxnav.planner.decision import *  # noqa: F403  (the public names of a decision)
 
-__all__ = [
-    "COSTS_TO_GO",
-    "FALLBACKS",
-    "RULES",
-    "Decision",
-    "PlannerConfig",
-    "RefineConfig",
+__all__ = [  # the modules, then the names of a decision
     "candidates",
     "config",
     "decision",
-    "evaluate",
-    "evaluate_core",
-    "num_candidates",
-    "plan",
-    "plan_core",
     "refine",
-    "resolve_table",
     "reward",
     "risk",
     "rules",
     "scoring",
-    "uses_table",
+    *decision.__all__,
 ]
