@@ -215,6 +215,11 @@ def decide(mean, cov, scenario, config) -> BaselineDecision:
             f"baseline implements the paper's reward only (ellipse='diag'), "
             f"got ellipse={config.ellipse!r}"
         )
+    if scenario.has_walls:
+        raise ValueError(
+            "baseline implements the paper's point obstacles only; this scenario has walls or "
+            "polygons (use jaxnav.plan)"
+        )
     mean, cov = np.asarray(mean, float), np.asarray(cov, float)
     goal = np.asarray(scenario.goal, float)
     r, v_max = float(scenario.turning_radius), float(scenario.v_max)

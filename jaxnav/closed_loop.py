@@ -14,7 +14,7 @@ One episode: sample the true start pose from the start belief; then, until it en
 4. update the belief: ``update(predict(belief, d.controls[0], dt, Q), z, R)``.
 
 It ends when the planner reports ``AT_GOAL`` (the estimate is in the goal area: success),
-when the true vehicle disk touches an obstacle disk (collision: checked at the sampled true
+when the true vehicle disk touches an obstacle (collision: checked at the sampled true
 start, before any decision, and at :data:`COLLISION_SAMPLES` instants inside every step), when
 nothing is feasible (with ``stop_on_infeasible``; otherwise the fallback is executed and the
 episode goes on), or at ``max_steps``. So ``collision`` holds exactly when ``min_clearance <
@@ -32,7 +32,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
 from jaxnav import belief as belief_lib
-from jaxnav import dynamics, mppi
+from jaxnav import dynamics, geometry, mppi
 from jaxnav import planner as planner_lib
 from jaxnav.belief import Belief
 from jaxnav.mppi import MPPIConfig
@@ -75,7 +75,7 @@ class Metrics(NamedTuple):
         time: ``steps · dt``, seconds.
         path_length: distance driven by the commanded controls, world units.
         cusps: changes of gear (forward <-> reverse) in the executed controls.
-        min_clearance: least distance between the true vehicle disk and an obstacle disk
+        min_clearance: least distance between the true vehicle disk and an obstacle
             over all checked instants (negative inside; ``finfo.max`` without obstacles).
         min_margin: least :func:`jaxnav.planner.reward.obstacle_margin` of the beliefs (after each
             update), the smallest Mahalanobis-type margin (≤ 1: an obstacle in the ellipse).
@@ -125,11 +125,8 @@ class Episode(NamedTuple):
 
 
 def _clearance(poses: Float[Array, "K 3"], scenario: Scenario) -> Float[Array, ""]:
-    """Least distance between vehicle disks at ``poses`` and the obstacle disks."""
-    if scenario.obstacles.shape[0] == 0:
-        return jnp.asarray(jnp.finfo(poses.dtype).max, poses.dtype)
-    d = jnp.linalg.norm(poses[:, None, :2] - scenario.obstacles[None, :, :], axis=-1)
-    return jnp.min(d - scenario.obstacle_radii[None, :] - scenario.vehicle_radius)
+    """Least distance between vehicle disks at ``poses`` and the obstacles."""
+    return jnp.min(geometry.clearance(poses[:, :2], scenario))
 
 
 def _step_samples(x: Float[Array, 3], pieces, dt) -> Float[Array, "K 3"]:

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from jaxnav import geometry
 from jaxnav.scenarios import Scenario, check_scenario, immutable_and_checked
 
 __all__ = [
@@ -212,7 +213,7 @@ def _extent(scenario: Scenario, lattice: Lattice) -> tuple[float, float, float, 
         return scenario.bounds
     start = np.asarray(scenario.start, np.float64)[:2]
     goal = np.asarray(scenario.goal, np.float64)[:2]
-    obstacles = np.asarray(scenario.obstacles, np.float64).reshape(-1, 2)
+    obstacles = _obstacle_points(scenario)
     # obstacles farther than any sensible way from start to goal do not stretch the map
     reach = np.linalg.norm(goal - start) + 10 * float(scenario.v_max / scenario.omega_max)
     near = np.minimum(
@@ -221,6 +222,17 @@ def _extent(scenario: Scenario, lattice: Lattice) -> tuple[float, float, float, 
     pts = np.concatenate([start[None], goal[None], obstacles[near <= reach]])
     lo, hi = pts.min(0) - lattice.padding, pts.max(0) + lattice.padding
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+
+
+def _obstacle_points(scenario: Scenario) -> np.ndarray:
+    """Every obstacle's defining points (centres, wall ends, polygon vertices), (K, 2)."""
+    return np.concatenate(
+        [
+            np.asarray(scenario.obstacles, np.float64).reshape(-1, 2),
+            np.asarray(scenario.segments, np.float64).reshape(-1, 2),
+            np.asarray(scenario.polygons, np.float64).reshape(-1, 2),
+        ]
+    )
 
 
 def _key(scenario: Scenario, sigma: float, cell: float, lattice: Lattice) -> np.ndarray:
@@ -241,6 +253,9 @@ def _key(scenario: Scenario, sigma: float, cell: float, lattice: Lattice) -> np.
             np.asarray(head, np.float64),
             np.asarray(scenario.obstacles, np.float64).ravel(),
             np.asarray(scenario.obstacle_radii, np.float64),
+            np.asarray(scenario.segments, np.float64).ravel(),
+            np.asarray(scenario.segment_radii, np.float64),
+            np.asarray(scenario.polygons, np.float64).ravel(),
         ]
     )
 
@@ -260,15 +275,10 @@ _KEY_NAMES = (
 
 
 def _clearance_grid(xs, ys, scenario: Scenario):
-    """Vehicle-disk clearance to the nearest obstacle disk at every lattice position."""
-    dtype = xs.dtype
-    if scenario.obstacles.shape[0] == 0:
-        return jnp.full((xs.shape[0], ys.shape[0]), 1e3, dtype)
-    obs = scenario.obstacles.astype(dtype)
-    dx = xs[:, None, None] - obs[None, None, :, 0]
-    dy = ys[None, :, None] - obs[None, None, :, 1]
-    gap = jnp.sqrt(dx**2 + dy**2) - scenario.obstacle_radii.astype(dtype)[None, None, :]
-    return jnp.min(gap, axis=-1) - scenario.vehicle_radius.astype(dtype)
+    """Vehicle-disk clearance to the nearest obstacle at every lattice position (at most
+    1e3: a finite value far from everything)."""
+    grid = jnp.stack(jnp.broadcast_arrays(xs[:, None], ys[None, :]), axis=-1)
+    return jnp.minimum(geometry.clearance(grid, scenario), 1e3)
 
 
 def _rate(clearance, sigma, band_weight):
@@ -497,12 +507,9 @@ def _solve_args(scenario: Scenario, lattice: Lattice | None):
     goal = np.asarray(scenario.goal, np.float64)
     if not (extent[0] <= goal[0] <= extent[1] and extent[2] <= goal[1] <= extent[3]):
         raise ValueError(f"goal {goal[:2].tolist()} is outside the map {list(extent)}")
-    obs = np.asarray(scenario.obstacles, np.float64).reshape(-1, 2)
-    gap = np.linalg.norm(obs - goal[:2], axis=-1) - np.asarray(scenario.obstacle_radii)
-    if obs.shape[0] and np.min(gap) < float(scenario.vehicle_radius):
+    if float(geometry.clearance(goal[:2].astype(scenario.start.dtype), scenario)) < 0:
         raise ValueError(
-            f"goal {goal[:2].tolist()} is inside an obstacle (the vehicle disk there overlaps "
-            f"obstacle {int(np.argmin(gap))})"
+            f"goal {goal[:2].tolist()} is inside an obstacle (the vehicle disk there overlaps one)"
         )
     dtype = scenario.start.dtype
     length = float(scenario.v_max) / float(scenario.omega_max) * 2 * math.pi / lattice.headings

@@ -21,7 +21,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Ellipse
+from matplotlib.patches import Circle, Ellipse, Polygon
 
 from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
@@ -99,8 +99,22 @@ def plot_ellipses(ax: Axes, means, covs, k_sigma: float = 1.0, diagonal: bool = 
     return ax.figure
 
 
+def _capsule(segment, radius: float, arc_points: int = 12) -> np.ndarray:
+    """Outline (K, 2) of the points within ``radius`` of ``segment`` (x0, y0, x1, y1); a
+    zero radius gives a hairline."""
+    a, b = np.asarray(segment[:2], float), np.asarray(segment[2:], float)
+    radius = max(float(radius), 1e-3 * max(float(np.linalg.norm(b - a)), 1.0))
+    half = np.arctan2(*(b - a)[::-1]) + np.linspace(-0.5 * np.pi, 0.5 * np.pi, arc_points)
+
+    def cap(centre, angles):
+        return centre + radius * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+
+    return np.concatenate([cap(b, half), cap(a, half + np.pi)])
+
+
 def plot_map(ax: Axes, scenario: Scenario):
-    """Obstacles (points, with their radii), the goal area and pose, and the start pose."""
+    """Obstacles (points with their radii, walls, polygons), the goal area and pose, and the
+    start pose."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     obstacles = np.asarray(scenario.obstacles)
@@ -108,6 +122,13 @@ def plot_map(ax: Axes, scenario: Scenario):
     for (x, y), r in zip(obstacles, np.asarray(scenario.obstacle_radii), strict=True):
         if r > 0:
             ax.add_patch(Circle((x, y), r, color="0.4", alpha=0.5))
+    shapes = [
+        *map(_capsule, np.asarray(scenario.segments), np.asarray(scenario.segment_radii)),
+        *np.asarray(scenario.polygons),
+    ]
+    for i, outline in enumerate(shapes):
+        label = "walls" if i == 0 else None
+        ax.add_patch(Polygon(outline, closed=True, color="0.3", alpha=0.6, label=label))
     goal, start = np.asarray(scenario.goal), np.asarray(scenario.start)
     eps_radius = float(np.sqrt(scenario.goal_eps))
     ax.add_patch(Circle(goal[:2], eps_radius, color="tab:green", alpha=0.3))

@@ -1,9 +1,10 @@
 """Scenarios: the world a decision is made in, validated once at the boundary.
 
-A :class:`Scenario` holds the start belief, the goal and its tolerance, point obstacles with
-optional radii, the vehicle's limits and radius, and the noise models (actuator ``Q`` on the
-velocities, sensor ``R`` on the observed pose). It is a JAX pytree whose array fields are
-leaves and whose ``name`` is static, so it passes straight into jitted planners.
+A :class:`Scenario` holds the start belief, the goal and its tolerance, the obstacles (points
+with optional radii, walls, filled polygons), the vehicle's limits and radius, and the
+noise models (actuator ``Q`` on the velocities, sensor ``R`` on the observed pose). It is a
+JAX pytree whose array fields are leaves and whose ``name`` is static, so it passes straight
+into jitted planners.
 
 Scenarios are stored as TOML (read with :mod:`tomllib`, written with ``tomli_w``)::
 
@@ -25,6 +26,9 @@ Scenarios are stored as TOML (read with :mod:`tomllib`, written with ``tomli_w``
     [obstacles]
     points = [[9.0, 14.0]]           # (M, 2); may be empty
     radii = [0.0]                    # optional, (M,)
+    segments = [[8, 16, 11, 16]]     # walls (x0, y0, x1, y1); optional
+    segment_radius = 0.05            # their half-thickness: one number or one per wall
+    polygons = [[[6, 11], [7, 11], [7, 12]]]  # filled, >= 3 vertices, not self-intersecting
     [map]
     bounds = [5.0, 15.0, 10.0, 18.0] # xmin, xmax, ymin, ymax, for plots (optional)
 
@@ -78,6 +82,10 @@ class Scenario:
         goal_eps: goal area, ``|p - goal_xy|^2 <= goal_eps`` (world units squared).
         obstacles: point obstacles (M, 2); M may be 0.
         obstacle_radii: radius of each obstacle (M,), >= 0.
+        segments: walls (S, 4) = (x0, y0, x1, y1); S may be 0.
+        segment_radii: half-thickness of each wall (S,), >= 0.
+        polygons: filled polygons (P, V, 2), each padded to V vertices by repeating its
+            first (:mod:`jaxnav.geometry`); P may be 0.
         vehicle_radius: radius of the disk that bounds the vehicle, >= 0.
         v_max: speed of the Reeds-Shepp controls (units/s), > 0.
         omega_max: turn rate on arcs (rad/s), > 0; turning radius = v_max / omega_max.
@@ -96,6 +104,9 @@ class Scenario:
     goal_eps: Float[Array, ""]
     obstacles: Float[Array, "M 2"]
     obstacle_radii: Float[Array, " M"]
+    segments: Float[Array, "S 4"]
+    segment_radii: Float[Array, " S"]
+    polygons: Float[Array, "P V 2"]
     vehicle_radius: Float[Array, ""]
     v_max: Float[Array, ""]
     omega_max: Float[Array, ""]
@@ -109,6 +120,11 @@ class Scenario:
     def belief(self) -> Belief:
         """The start belief ``Belief(start, start_cov)``."""
         return Belief(self.start, self.start_cov)
+
+    @property
+    def has_walls(self) -> bool:
+        """Whether the world has walls or polygons (beside point obstacles)."""
+        return self.segments.shape[0] + self.polygons.shape[0] > 0
 
     @property
     def turning_radius(self) -> Float[Array, ""]:
@@ -224,6 +240,85 @@ def _obstacles(name: str, value) -> np.ndarray:
     return _finite_array(name, arr, (None, 2))
 
 
+def _segments(name: str, value) -> np.ndarray:
+    """Walls (S, 4); an empty sequence (or None) means none."""
+    arr = np.zeros((0,)) if value is None else _numeric(name, value)
+    return np.zeros((0, 4)) if arr.shape == (0,) else _finite_array(name, arr, (None, 4))
+
+
+def _cross(o, a, b) -> float:
+    """z of (a − o) × (b − o)."""
+    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+
+def _segments_meet(p, q, r, s) -> bool:
+    """Whether the closed segments pq and rs have a point in common."""
+    d1, d2, d3, d4 = _cross(r, s, p), _cross(r, s, q), _cross(p, q, r), _cross(p, q, s)
+    if ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0)) and 0 not in (d1, d2, d3, d4):
+        return True
+
+    def on(a, b, c):  # c on segment ab, given collinear
+        return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(
+            a[1], b[1]
+        )
+
+    return (
+        (d1 == 0 and on(r, s, p))
+        or (d2 == 0 and on(r, s, q))
+        or (d3 == 0 and on(p, q, r))
+        or (d4 == 0 and on(p, q, s))
+    )
+
+
+def _polygon(name: str, value) -> np.ndarray:
+    """One simple polygon (V, 2), V >= 3; a last vertex equal to the first is dropped."""
+    arr = _finite_array(name, value, (None, 2))
+    if len(arr) > 1 and np.array_equal(arr[0], arr[-1]):
+        arr = arr[:-1]
+    n = len(arr)
+    if n < 3:
+        raise ValueError(f"{name} must have at least 3 vertices, got {n}")
+    edges = [(arr[i], arr[(i + 1) % n]) for i in range(n)]
+    for i in range(n):
+        if np.array_equal(*edges[i]):
+            raise ValueError(f"{name} repeats vertex {i}: {arr[i].tolist()}")
+    for i in range(n):
+        # the next edge turning straight back overlaps this one
+        (a, b), (_, c) = edges[i], edges[(i + 1) % n]
+        if _cross(a, b, c) == 0 and float(np.dot(b - a, c - b)) < 0:
+            raise ValueError(f"{name} intersects itself (edges {i} and {(i + 1) % n} overlap)")
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue  # adjacent through vertex 0
+            if _segments_meet(*edges[i], *edges[j]):
+                raise ValueError(f"{name} intersects itself (edges {i} and {j})")
+    twice_area = np.sum(arr[:, 0] * np.roll(arr[:, 1], -1) - np.roll(arr[:, 0], -1) * arr[:, 1])
+    if twice_area == 0:
+        raise ValueError(f"{name} has zero area: {arr.tolist()}")
+    return arr
+
+
+def _polygons(name: str, value) -> np.ndarray:
+    """Polygons (P, V, 2), each padded to the largest V by repeating its first vertex."""
+    if value is None or (isinstance(value, list | tuple) and len(value) == 0):
+        return np.zeros((0, 3, 2))
+    if isinstance(value, np.ndarray | jax.Array) and np.ndim(value) == 3:
+        value = list(np.asarray(value))
+    if not isinstance(value, list | tuple):
+        raise ValueError(f"{name} must be a list of polygons (lists of [x, y]), got {value!r}")
+    polys = [_polygon(f"{name}[{i}]", p) for i, p in enumerate(value)]
+    v = max(len(p) for p in polys)
+    return np.stack([np.concatenate([p, np.repeat(p[:1], v - len(p), axis=0)]) for p in polys])
+
+
+def _unpadded(polygon: np.ndarray) -> np.ndarray:
+    """A stored polygon without the repeats of its first vertex that pad it."""
+    n = len(polygon)
+    while n > 3 and np.array_equal(polygon[n - 1], polygon[0]):
+        n -= 1
+    return polygon[:n]
+
+
 def _dtype(dtype):
     """The floating dtype of a scenario's arrays (default: JAX's default float)."""
     if dtype is None:
@@ -263,6 +358,9 @@ def make_scenario(
     goal_eps: float = 0.25,
     obstacles=(),
     obstacle_radii=None,
+    segments=(),
+    segment_radius=0.0,
+    polygons=(),
     vehicle_radius: float = 0.0,
     v_max: float = 1.0,
     omega_max: float = 1.0,
@@ -278,8 +376,10 @@ def make_scenario(
     """Build a :class:`Scenario` from plain values, refusing bad input with a ValueError.
 
     Each covariance is given either as standard deviations (a diagonal covariance) or in
-    full; exactly one of the two. ``dtype`` defaults to float64 when x64 is enabled, else
-    float32.
+    full; exactly one of the two. ``segment_radius`` is one half-thickness for all walls or
+    one per wall; a polygon is a sequence of at least 3 vertices [x, y], not
+    self-intersecting (closing it by repeating the first vertex is optional). ``dtype``
+    defaults to float64 when x64 is enabled, else float32.
 
     >>> s = make_scenario([0, 0, 0], [3, 1, 0], start_std=[0.1] * 3,
     ...                   actuator_std=[0.1, 0.1], sensor_std=[0.1] * 3,
@@ -295,6 +395,9 @@ def make_scenario(
         goal_eps=goal_eps,
         obstacles=obstacles,
         obstacle_radii=obstacle_radii,
+        segments=segments,
+        segment_radius=segment_radius,
+        polygons=polygons,
         vehicle_radius=vehicle_radius,
         v_max=v_max,
         omega_max=omega_max,
@@ -317,6 +420,9 @@ _TOML_PATHS = {
     "goal_eps": "goal.eps",
     "obstacles": "obstacles.points",
     "obstacle_radii": "obstacles.radii",
+    "segments": "obstacles.segments",
+    "segment_radius": "obstacles.segment_radius",
+    "polygons": "obstacles.polygons",
     "vehicle_radius": "vehicle.radius",
     "v_max": "vehicle.v_max",
     "omega_max": "vehicle.omega_max",
@@ -346,6 +452,12 @@ def _build(names: dict[str, str], given: dict, dtype) -> Scenario:
     radii = _finite_array(names["obstacle_radii"], radii, (m,))
     if np.any(radii < 0):
         raise ValueError(f"{names['obstacle_radii']} must be >= 0, got {radii.tolist()}")
+    segments = _segments(names["segments"], given["segments"])
+    seg_radii = _numeric(names["segment_radius"], given["segment_radius"])
+    seg_radii = np.broadcast_to(seg_radii, (len(segments),)) if seg_radii.ndim == 0 else seg_radii
+    seg_radii = _finite_array(names["segment_radius"], seg_radii, (len(segments),))
+    if np.any(seg_radii < 0):
+        raise ValueError(f"{names['segment_radius']} must be >= 0, got {seg_radii.tolist()}")
     bounds, name, noise_model = given["bounds"], given["name"], given["noise_model"]
     if bounds is not None:
         bounds = tuple(float(b) for b in _finite_array(names["bounds"], bounds, (4,)))
@@ -361,6 +473,9 @@ def _build(names: dict[str, str], given: dict, dtype) -> Scenario:
         goal_eps=_positive(names["goal_eps"], given["goal_eps"]),
         obstacles=obstacles,
         obstacle_radii=radii,
+        segments=segments,
+        segment_radii=seg_radii,
+        polygons=_polygons(names["polygons"], given["polygons"]),
         vehicle_radius=_nonnegative(names["vehicle_radius"], given["vehicle_radius"]),
         v_max=_positive(names["v_max"], given["v_max"]),
         omega_max=_positive(names["omega_max"], given["omega_max"]),
@@ -393,6 +508,9 @@ def check_scenario(scenario: Scenario) -> None:
         return
     _noise_model("scenario.noise_model", scenario.noise_model)
     m = jnp.shape(scenario.obstacles)[0] if jnp.ndim(scenario.obstacles) == 2 else None
+    n = jnp.shape(scenario.segments)[0] if jnp.ndim(scenario.segments) == 2 else None
+    polys = jnp.shape(scenario.polygons)
+    polys = polys[:2] if len(polys) == 3 and (polys[1] >= 3 or polys[0] == 0) else (None, 3)
     shapes = {
         "start": (3,),
         "start_cov": (3, 3),
@@ -400,6 +518,9 @@ def check_scenario(scenario: Scenario) -> None:
         "goal_eps": (),
         "obstacles": (m, 2),
         "obstacle_radii": (m,),
+        "segments": (n, 4),
+        "segment_radii": (n,),
+        "polygons": (*polys, 2),
         "vehicle_radius": (),
         "v_max": (),
         "omega_max": (),
@@ -413,13 +534,15 @@ def check_scenario(scenario: Scenario) -> None:
     leaves = [getattr(scenario, f) for f in shapes]
     if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
         return
-    for field in ("start", "goal", "obstacles", "obstacle_radii"):
+    for field in ("start", "goal", "obstacles", "obstacle_radii", "segments", "segment_radii"):
         _finite_array(f"scenario.{field}", getattr(scenario, field), shapes[field])
+    _finite_array("scenario.polygons", scenario.polygons, shapes["polygons"])
     for field in ("goal_eps", "v_max", "omega_max"):
         _positive(f"scenario.{field}", getattr(scenario, field))
     _nonnegative("scenario.vehicle_radius", scenario.vehicle_radius)
-    if np.any(np.asarray(scenario.obstacle_radii) < 0):
-        raise ValueError("scenario.obstacle_radii must be >= 0")
+    for field in ("obstacle_radii", "segment_radii"):
+        if np.any(np.asarray(getattr(scenario, field)) < 0):
+            raise ValueError(f"scenario.{field} must be >= 0")
     for field, dim in (("start_cov", 3), ("Q", 2), ("R", 3)):
         check_covariance(f"scenario.{field}", getattr(scenario, field), dim)
     # JAX arrays cannot change, so a scenario made of them passes again (NumPy ones could)
@@ -443,7 +566,7 @@ _SCHEMA = {
     "goal": ("pose", "eps"),
     "vehicle": ("v_max", "omega_max", "radius"),
     "noise": ("model", "actuator_std", "actuator_cov", "sensor_std", "sensor_cov"),
-    "obstacles": ("points", "radii"),
+    "obstacles": ("points", "radii", "segments", "segment_radius", "polygons"),
     "map": ("bounds",),
 }
 
@@ -488,6 +611,9 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
             goal_eps=goal.get("eps", 0.25),
             obstacles=obstacles.get("points", ()),
             obstacle_radii=obstacles.get("radii"),
+            segments=obstacles.get("segments", ()),
+            segment_radius=obstacles.get("segment_radius", 0.0),
+            polygons=obstacles.get("polygons", ()),
             vehicle_radius=vehicle.get("radius", 0.0),
             v_max=vehicle.get("v_max", 1.0),
             omega_max=vehicle.get("omega_max", 1.0),
@@ -526,6 +652,14 @@ def to_dict(scenario: Scenario) -> dict:
         },
         "obstacles": {"points": lst(scenario.obstacles), "radii": lst(scenario.obstacle_radii)},
     }
+    if scenario.segments.shape[0]:
+        radii = np.asarray(scenario.segment_radii, np.float64)
+        doc["obstacles"]["segments"] = lst(scenario.segments)
+        same = bool(np.all(radii == radii[0]))
+        doc["obstacles"]["segment_radius"] = float(radii[0]) if same else radii.tolist()
+    if scenario.polygons.shape[0]:
+        polys = np.asarray(scenario.polygons, np.float64)
+        doc["obstacles"]["polygons"] = [_unpadded(p).tolist() for p in polys]
     if scenario.bounds is not None:
         doc["map"] = {"bounds": list(scenario.bounds)}
     return doc

@@ -154,7 +154,7 @@ def test_wait_when_nothing_moving_is_within_budget_but_standing_still_is():
     assert bool(any_feasible) and int(index) == 1 and not bool(stop) and not bool(wait)
 
 
-@pytest.mark.parametrize("name", ["wall-detour", "reverse-bay"])
+@pytest.mark.parametrize("name", ["wall-detour", "reverse-bay", "room"])
 def test_default_planner_reaches_goals_the_reeds_shepp_optimum_cannot(name):
     """8 fixed seeds at the default config. Bands: with a true success rate >= 0.95, 6 or
     fewer goals of 8 has probability < 0.6 %; with a collision rate <= 0.01, 2 or more

@@ -2,9 +2,10 @@
 
 The true system: start pose x0 ~ N(b.mean, b.cov); each step draws ONE actuator error
 w ~ N(0, Q), added to every piece's twist with the gains of the noise model; exact arc motion;
-a collision is a vehicle centre closer to an obstacle centre than the summed radii at any of
-``PER_STEP`` instants per step (t = 0 included). Everything on the reference side is NumPy
-written here, not jaxnav code.
+a collision is a vehicle centre closer to an obstacle centre than the summed radii (to a
+wall: than its half-thickness plus the vehicle radius; or inside a polygon, or closer to its
+edges than the vehicle radius) at any of ``PER_STEP`` instants per step (t = 0 included).
+Everything on the reference side is NumPy written here, not jaxnav code.
 """
 
 import dataclasses
@@ -165,6 +166,33 @@ def touched(X, Y, obs, rho):
     return hit
 
 
+def segment_distance(X, Y, seg):
+    """Distance of positions (n, K) to the segment ``(x0, y0, x1, y1)`` (closed form)."""
+    a, e = np.asarray(seg[:2], float), np.asarray(seg[2:], float) - np.asarray(seg[:2], float)
+    ee = float(e @ e)
+    t = np.clip(((X - a[0]) * e[0] + (Y - a[1]) * e[1]) / ee, 0, 1) if ee > 0 else 0.0
+    return np.hypot(X - a[0] - t * e[0], Y - a[1] - t * e[1])
+
+
+def touched_walls(X, Y, scenario):
+    """Whether each row of positions (n, K) touches a wall or a polygon of ``scenario``."""
+    from matplotlib.path import Path as MplPath
+
+    rv = float(scenario.vehicle_radius)
+    hit = np.zeros(len(X), bool)
+    for seg, r in zip(
+        np.asarray(scenario.segments), np.asarray(scenario.segment_radii), strict=True
+    ):
+        hit |= np.any(segment_distance(X, Y, seg) < r + rv, axis=1)
+    for polygon in np.asarray(scenario.polygons, float):
+        inside = MplPath(polygon).contains_points(np.stack([X.ravel(), Y.ravel()], 1))
+        hit |= np.any(inside.reshape(X.shape), axis=1)
+        for k in range(len(polygon)):
+            edge = np.concatenate([polygon[k], polygon[(k + 1) % len(polygon)]])
+            hit |= np.any(segment_distance(X, Y, edge) < rv, axis=1)
+    return hit
+
+
 def mc_collision(b, us, scenario, n=N_MC, seed=0, per_step=PER_STEP, linear=False):
     """Monte Carlo collision probability of controls ``us`` (N, P, 3) from belief ``b``.
 
@@ -183,6 +211,8 @@ def mc_collision(b, us, scenario, n=N_MC, seed=0, per_step=PER_STEP, linear=Fals
         positions = sweep(x0, us, w, scenario.noise_model, per_step)
     for X, Y in positions:
         hit |= touched(X, Y, obs, rho)
+        if scenario.has_walls:
+            hit |= touched_walls(X, Y, scenario)
     return float(hit.mean())
 
 
@@ -656,6 +686,96 @@ def test_abrupt_stop_before_a_wall_is_safe():
     stop = pieces([(1.0, 0.0, 0.3), (0.0, 0.0, 0.7)])
     assert mc_collision(s.belief, stop, s, n=2000) == 0.0
     assert float(single_bound(s.belief, stop, s)) < 0.01
+
+
+# ---------------------------------------------------------------------------------------
+# 3b: walls and polygons (one program: one wall and one quadrilateral beside the points)
+
+FAR_SQUARE = [[FAR, -FAR], [FAR + 1, -FAR], [FAR + 1, 1 - FAR], [FAR, 1 - FAR]]
+
+
+def wall_world(segment, radius, polygon=FAR_SQUARE, std=0.01, **kw):
+    """:func:`world` without points, with one wall and one polygon (far away by default)."""
+    return world([], segments=[segment], segment_radius=radius, polygons=[polygon], std=std, **kw)
+
+
+def test_wall_bound_dominates_monte_carlo_at_one_instant():
+    """A braked candidate counts the current pose only: the bound of a Gaussian against a
+    capsule (random covariances, elongated ones included; walls at random distances and
+    angles) against 20,000 draws. The ratios (bound / MC) are printed with ``-s``."""
+    rng = np.random.default_rng(7)
+    braked = jnp.asarray(pieces([(0.0, 0.0, 1.0)], [(0.0, 0.0, 1.0)], [(0.0, 0.0, 1.0)]))
+    n, ratios, seen = 20000, [], 0
+    for case in range(40):
+        cov = random_cov(rng, 0.05, 0.3)
+        if case % 4 == 0:  # elongated: a minor std 1/30 of the major one
+            w, v = np.linalg.eigh(cov[:2, :2])
+            cov[:2, :2] = v @ np.diag([w[1] / 900, w[1]]) @ v.T
+        centre = rng.uniform(-1, 1, 2) * 0.6
+        half = rng.uniform(0.0, 1.5) * np.array([np.cos(a := rng.uniform(0, np.pi)), np.sin(a)])
+        seg = np.concatenate([centre - half, centre + half])
+        s = wall_world(seg, rng.uniform(0.0, 0.2), vehicle_radius=0.1)
+        b = Belief(jnp.zeros(3), jnp.asarray(cov))
+        bound = float(single_bound(b, braked, s))
+        draws = rng.multivariate_normal(np.zeros(2), cov[:2, :2], n)
+        dist = segment_distance(draws[:, :1], draws[:, 1:], seg)[:, 0]
+        mc = float(np.mean(dist < float(s.segment_radii[0]) + 0.1))
+        assert bound >= mc - band(mc, n), (case, bound, mc)
+        if mc >= MC_FLOOR:
+            seen += 1
+            ratios.append(bound / mc)
+    assert seen >= 15
+    print(
+        f"\nwall, one instant: {seen} cases, bound/MC median {np.median(ratios):.2f}, "
+        f"max {np.max(ratios):.2f}"
+    )
+
+
+def test_walls_and_polygons_crossed_within_a_step_are_seen():
+    """A 1-m step through a wall at x = 0.5, or into a polygon's corner, gives a bound ≈ 1,
+    as does the Monte Carlo; a slow step that stops short of them gives ≈ 0 in both."""
+    cross, slow = pieces([(1.0, 0.0, 1.0)]), pieces([(0.3, 0.0, 1.0)])
+    wall = wall_world([0.5, -1.0, 0.5, 1.0], 0.02, vehicle_radius=0.1)
+    square = wall_world(
+        [FAR, FAR, FAR, FAR], 0.0, [[0.6, -0.2], [1.4, -0.2], [1.4, 0.2], [0.6, 0.2]]
+    )
+    for s in (wall, square):
+        assert float(single_bound(s.belief, cross, s)) >= 0.99
+        assert mc_collision(s.belief, cross, s, n=500) == 1.0
+        assert float(single_bound(s.belief, slow, s)) < 1e-6
+        assert mc_collision(s.belief, slow, s, n=500) == 0.0
+
+
+def test_a_mean_inside_a_polygon_is_a_certain_collision():
+    """The polygon's edges are far (2 m) from a mean deep inside it: the bound is 1 anyway."""
+    s = wall_world([FAR, FAR, FAR, FAR], 0.0, [[-2, -2], [2, -2], [2, 2], [-2, 2]])
+    assert float(single_bound(s.belief, pieces(), s)) == 1.0
+
+
+def test_wall_bound_dominates_the_swept_monte_carlo():
+    """Arcs and straights passing a wall's end and a polygon's corner at σ = 0.1: the bound
+    over the horizon against the true system's Monte Carlo."""
+    s = wall_world(
+        [1.5, 0.35, 1.5, 3.0],
+        0.05,
+        [[1.0, -0.9], [2.2, -0.9], [2.2, -0.35]],
+        std=0.1,
+        vehicle_radius=0.1,
+    )
+    b = s.belief
+    moves = [
+        pieces([(1.0, 0.0, 1.0)], [(1.0, 0.0, 1.0)], [(1.0, 0.0, 1.0)]),
+        pieces([(1.0, 0.2, 1.0)], [(1.0, 0.2, 1.0)], [(1.0, 0.0, 1.0)]),
+        pieces([(1.0, -0.2, 1.0)], [(1.0, -0.1, 1.0)], [(1.0, 0.0, 1.0)]),
+        pieces([(0.8, 0.1, 1.0)], [(0.8, -0.3, 1.0)], [(0.8, 0.0, 1.0)]),
+    ]
+    seen = 0
+    for k, us in enumerate(moves):
+        bound = float(single_bound(b, us, s))
+        mc = mc_collision(b, us, s, n=4000, seed=k)
+        assert bound >= mc - band(mc, 4000), (k, bound, mc)
+        seen += mc >= MC_FLOOR
+    assert seen >= 2
 
 
 # ---------------------------------------------------------------------------------------

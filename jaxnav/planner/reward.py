@@ -1,7 +1,8 @@
 r"""The paper's reward (13), its k-σ / Mahalanobis / radius variants, and a smooth surrogate.
 
 For each of the N predicted beliefs: +1 when the mean is in the goal area, −1 per obstacle
-inside the k-σ ellipse inflated (conservatively) by the obstacle and vehicle radii; ellipse
+inside the k-σ ellipse inflated (conservatively) by the obstacle and vehicle radii (a wall or
+polygon counts once, by its point nearest the mean in the ellipse's own metric); ellipse
 ``"diag"`` (the paper's) or ``"full"`` (Mahalanobis); :func:`obstacle_margin` and a smooth
 surrogate for gradients. Written for ONE candidate (vmap over candidates), jit- and
 vmap-safe, never NaN.
@@ -15,6 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
+
+from jaxnav import geometry
 
 __all__ = [
     "ELLIPSE_VARIANTS",
@@ -41,6 +44,9 @@ class RewardParams(NamedTuple):
         obstacle_radii: Radius of each obstacle ``(M,)``, world units (≥ 0).
         vehicle_radius: Radius of the vehicle, world units (≥ 0).
         k_sigma: Ellipse boundary at ``k_sigma`` standard deviations (paper: 1; > 0).
+        segments: Walls ``(S, 4)`` (:class:`jaxnav.scenarios.Scenario`), or None.
+        segment_radii: Their half-thickness ``(S,)``, or None.
+        polygons: Filled polygons ``(P, V, 2)``, or None.
     """
 
     goal: Float[Array, "2"]
@@ -49,6 +55,9 @@ class RewardParams(NamedTuple):
     obstacle_radii: Float[Array, " M"]
     vehicle_radius: Float[Array, ""]
     k_sigma: Float[Array, ""]
+    segments: Float[Array, "S 4"] | None = None
+    segment_radii: Float[Array, " S"] | None = None
+    polygons: Float[Array, "P V 2"] | None = None
 
 
 def _as_field(name, value, dtype, shape=None, positive=False, nonnegative=False):
@@ -134,7 +143,10 @@ def make_reward_params(
             )
     vehicle_radius = _as_field("vehicle_radius", vehicle_radius, dtype, (), nonnegative=True)
     k_sigma = _as_field("k_sigma", k_sigma, dtype, shape=(), positive=True)
-    return RewardParams(goal, goal_eps, obstacles, obstacle_radii, vehicle_radius, k_sigma)
+    no_walls = (jnp.zeros((0, 4), dtype), jnp.zeros((0,), dtype), jnp.zeros((0, 3, 2), dtype))
+    return RewardParams(
+        goal, goal_eps, obstacles, obstacle_radii, vehicle_radius, k_sigma, *no_walls
+    )
 
 
 def _check_inputs(means, covs, ellipse):
@@ -186,26 +198,49 @@ def _geometry(means, covs, params, ellipse):
     # Per (step, obstacle) pair (N, M). Q = (1 + rho/r)(k^2 S + r rho I), expanded so that
     # rho = 0 gives exactly k^2 S and r -> 0 (zero covariance) gives rho^2 I.
     col = lambda v: v[:, None]  # noqa: E731
-    rho = rho[None, :]
-    dx = obs[None, :, 0] - col(x)
-    dy = obs[None, :, 1] - col(y)
-    c = rho * (col(r) + rho)
-    q11 = col(k11) + col(g11) * rho + c
-    q22 = col(k22) + col(g22) * rho + c
-    if ellipse == "diag":
-        q = dx * dx / q11 + dy * dy / q22
-    else:
-        k12 = k2 * pxy
-        g12 = k12 / r
-        # det Q = (r + rho)^2 (det(k^2 S)/r^2 + rho (2 r + rho)): non-negative terms only.
-        # Divide in two stages by quantities of the scale of a variance (no underflow of
-        # det^2 in the gradient for tiny covariances).
-        h = k2 * k2 * jnp.maximum(pxx * pyy - pxy * pxy, 0.0) / r / r
-        q12 = col(k12) + col(g12) * rho
+    k12 = k2 * pxy
+    g12 = k12 / r
+    # det Q = (r + rho)^2 (det(k^2 S)/r^2 + rho (2 r + rho)): non-negative terms only.
+    # Divide in two stages by quantities of the scale of a variance (no underflow of
+    # det^2 in the gradient for tiny covariances).
+    h = k2 * k2 * jnp.maximum(pxx * pyy - pxy * pxy, 0.0) / r / r
+
+    def shape(rho):
+        """Entries (q11, q12, q22) of Q per pair, for radii ``rho`` (1, K)."""
+        c = rho * (col(r) + rho)
+        q11 = col(k11) + col(g11) * rho + c
+        q22 = col(k22) + col(g22) * rho + c
+        return q11, (col(k12) + col(g12) * rho if ellipse == "full" else 0.0), q22
+
+    def quadratic(dx, dy, rho, q11, q12, q22):
+        """``dᵀ Q⁻¹ d`` per pair."""
+        if ellipse == "diag":
+            return dx * dx / q11 + dy * dy / q22
         rr = col(r) + rho
         det_rest = jnp.maximum(col(h) + rho * (2.0 * col(r) + rho), floor)
         num = q22 * dx * dx - 2.0 * q12 * dx * dy + q11 * dy * dy
-        q = jnp.maximum(num, 0.0) / (rr * rr) / det_rest
+        return jnp.maximum(num, 0.0) / (rr * rr) / det_rest
+
+    def nearest(rho, segments):
+        """q of each wall: its point that minimises ``dᵀ Q⁻¹ d`` (metric adj Q ∝ Q⁻¹)."""
+        q11, q12, q22 = shape(rho)
+        dx, dy = geometry.segment_offsets(col(x), col(y), segments, (q22, -q12, q11))
+        return quadratic(dx, dy, rho, q11, q12, q22)
+
+    rho = rho[None, :]
+    qs = [quadratic(obs[None, :, 0] - col(x), obs[None, :, 1] - col(y), rho, *shape(rho))]
+    vehicle = jnp.asarray(params.vehicle_radius, dtype)
+    if params.segments is not None and params.segments.shape[0]:
+        seg_rho = jnp.asarray(params.segment_radii, dtype)[None, :] + vehicle
+        qs.append(nearest(seg_rho, jnp.asarray(params.segments, dtype)))
+    if params.polygons is not None and params.polygons.shape[0]:
+        polygons = jnp.asarray(params.polygons, dtype)
+        p, v = polygons.shape[:2]
+        edges = geometry.polygon_edges(polygons).reshape(p * v, 4)
+        q_edges = nearest(jnp.broadcast_to(vehicle, (1, p * v)), edges).reshape(-1, p, v)
+        inside = geometry.inside_polygons(x, y, polygons)
+        qs.append(jnp.where(inside, 0.0, jnp.min(q_edges, axis=-1)))
+    q = qs[0] if len(qs) == 1 else jnp.concatenate(qs, axis=1)
     return goal_d2, eps, q
 
 

@@ -1,10 +1,10 @@
 r"""Collision probability of a candidate over its whole swept path: an upper bound.
 
 :func:`collision_bound` bounds the probability that the vehicle disk touches an obstacle
-disk at any time of the horizon: the predicted belief at window midpoints inside each
-step, a Gaussian-against-disk bound per window and obstacle (the smaller of a half-plane
-and a density bound), and a union bound. Written for ONE candidate; jit- and vmap-safe,
-never NaN.
+(a disk, a wall or a polygon) at any time of the horizon: the predicted belief at window
+midpoints inside each step, a Gaussian-against-obstacle bound per window and obstacle (the
+smaller of a half-plane and a density bound), and a union bound. Written for ONE
+candidate; jit- and vmap-safe, never NaN.
 
 The method, with its derivation: ``docs/risk.md``.
 """
@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from jaxnav import belief as belief_lib
-from jaxnav import dynamics
+from jaxnav import dynamics, geometry
 from jaxnav.belief import Belief
 
 __all__ = ["SUBSTEPS", "collision_bound", "disk_bound", "window_beliefs"]
@@ -62,11 +62,16 @@ def _inverse_parts(sxx, sxy, syy):
     return syy, sxy, sxx, jnp.sqrt(det), det
 
 
-def _pair_bound(dx, dy, ayy, axy, axx, sqrt_det, det, rho):
+def _pair_bound(dx, dy, ayy, axy, axx, sqrt_det, det, rho, length=None, density=True):
     """The bound of :func:`disk_bound` from offsets and the adjugate of S (broadcasting).
 
     With ``a = adj(S) d = det(S) S⁻¹ d`` every quantity is scaled by det(S), so nothing
     overflows for tiny covariances: ``t = (dᵀa − ρ‖a‖) / (√det · √(dᵀa))``.
+
+    For a wall of ``length`` (a capsule of half-thickness ρ), ``d`` must point to its
+    Mahalanobis-closest point: its half-plane then holds the whole capsule, whose area
+    ``πρ² + 2ρ·length`` enters the density bound. ``density=False`` keeps the half-plane
+    bound alone (polygon edges, whose union must cover the polygon's inside).
     """
     dtype = jnp.result_type(dx, float)
     tiny = jnp.finfo(dtype).tiny
@@ -78,9 +83,13 @@ def _pair_bound(dx, dy, ayy, axy, axx, sqrt_det, det, rho):
     inside = num <= 0  # the mean's half-plane reaches the disk: no exponential decay
     t = jnp.where(inside, 0.0, num / jnp.where(den > tiny, den, tiny))
     half_plane = jnp.where(inside, 1.0, jnp.minimum(0.5, 1.0 / (jnp.sqrt(2 * math.pi) * t)))
-    density = rho * rho / (2.0 * jnp.where(sqrt_det > tiny, sqrt_det, tiny))
+    if density:
+        area = rho * rho if length is None else rho * (rho + (2 / math.pi) * length)
+        half_plane = jnp.minimum(
+            half_plane, area / (2.0 * jnp.where(sqrt_det > tiny, sqrt_det, tiny))
+        )
     # a point mass (det = 0) outside the disk has t = +inf: exp gives exactly 0
-    return jnp.exp(-0.5 * t * t) * jnp.minimum(jnp.minimum(half_plane, density), 1.0)
+    return jnp.exp(-0.5 * t * t) * jnp.minimum(half_plane, 1.0)
 
 
 def window_beliefs(
@@ -187,7 +196,7 @@ def collision_bound(
     _check_shapes(b, us, substeps)
     dtype = jnp.asarray(b.mean).dtype
     us = jnp.asarray(us, dtype)
-    if scenario.obstacles.shape[0] == 0:
+    if scenario.obstacles.shape[0] == 0 and not scenario.has_walls:
         return jnp.zeros((), dtype)
     Q = jnp.asarray(scenario.Q, dtype)
     if beliefs is None:
@@ -199,13 +208,28 @@ def collision_bound(
     inflation = reach
     cov = bs.cov
     parts = _inverse_parts(cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1])
-    obs = jnp.asarray(scenario.obstacles, dtype)
-    rho = (
-        jnp.asarray(scenario.obstacle_radii, dtype)[None, :]
-        + jnp.asarray(scenario.vehicle_radius, dtype)
-        + inflation[:, None]
-    )
-    dx = obs[None, :, 0] - bs.mean[:, 0:1]
-    dy = obs[None, :, 1] - bs.mean[:, 1:2]
-    pair = _pair_bound(dx, dy, *(p[:, None] for p in parts), rho)  # (NK, M)
+    parts = tuple(p[:, None] for p in parts)
+    vehicle = jnp.asarray(scenario.vehicle_radius, dtype)
+    x, y = bs.mean[:, 0:1], bs.mean[:, 1:2]
+    pairs = []  # (NK, ·) per kind of obstacle
+    if scenario.obstacles.shape[0]:
+        obs = jnp.asarray(scenario.obstacles, dtype)
+        rho = jnp.asarray(scenario.obstacle_radii, dtype)[None, :] + vehicle + inflation[:, None]
+        pairs.append(_pair_bound(obs[None, :, 0] - x, obs[None, :, 1] - y, *parts, rho))
+    metric = (parts[0], -parts[1], parts[2])  # adj(S), ∝ S⁻¹: Mahalanobis-closest points
+    if scenario.segments.shape[0]:
+        segs = jnp.asarray(scenario.segments, dtype)
+        dx, dy = geometry.segment_offsets(x, y, segs, metric)
+        rho = jnp.asarray(scenario.segment_radii, dtype)[None, :] + vehicle + inflation[:, None]
+        length = jnp.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])[None, :]
+        pairs.append(_pair_bound(dx, dy, *parts, rho, length))
+    if scenario.polygons.shape[0]:
+        polygons = jnp.asarray(scenario.polygons, dtype)
+        edges = geometry.polygon_edges(polygons).reshape(-1, 4)
+        dx, dy = geometry.segment_offsets(x, y, edges, metric)
+        edge_pairs = _pair_bound(dx, dy, *parts, vehicle + inflation[:, None], density=False)
+        # the edges' half-planes cover the inside only for a mean outside the polygon
+        inside = jnp.any(geometry.inside_polygons(x[:, 0], y[:, 0], polygons), axis=-1)
+        pairs.append(jnp.where(inside[:, None], 1.0, edge_pairs))
+    pair = pairs[0] if len(pairs) == 1 else jnp.concatenate(pairs, axis=1)
     return jnp.minimum(jnp.sum(counts[:, None] * pair), 1.0)

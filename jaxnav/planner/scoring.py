@@ -78,6 +78,9 @@ def reward_params(scenario: Scenario, k_sigma) -> reward_lib.RewardParams:
         obstacle_radii=scenario.obstacle_radii,
         vehicle_radius=scenario.vehicle_radius,
         k_sigma=jnp.asarray(k_sigma, scenario.goal.dtype),
+        segments=scenario.segments,
+        segment_radii=scenario.segment_radii,
+        polygons=scenario.polygons,
     )
 
 
