@@ -507,8 +507,10 @@ def rollout(
         Q: (2, 2) velocity-error covariance, the same each step.
         model: ``"arc"`` or ``"euler"``. Static.
         noise: :data:`jaxnav.dynamics.NOISE_MODELS`, as for :func:`predict`. Static.
-        R: (3, 3) sensor noise covariance of the expected updates; None (default): none,
-            as the paper.
+        R: (3, 3) sensor noise covariance of the expected updates, or a function of the
+            position (2,) that gives it (evaluated at each predicted mean:
+            :meth:`jaxnav.scenarios.Scenario.sensor_cov`); None (default): none, as the
+            paper.
 
     Returns:
         The predicted beliefs of steps k+1 … k+N, stacked: ``mean`` (N, 3), ``cov``
@@ -595,10 +597,11 @@ def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple):
     P = _cov_entries(jnp.asarray(b.cov, dtype))
     q = _q_entries(jnp.asarray(Q, dtype))
     dt = jnp.asarray(dt, dtype)
-    Rs = tuple(None if R is None else jnp.asarray(R, dtype) for R in Rs)
+    Rs = tuple(R if R is None or callable(R) else jnp.asarray(R, dtype) for R in Rs)
     for R in Rs:
-        if R is not None and R.shape != (3, 3):
-            raise ValueError(f"R: expected shape (3, 3), got {R.shape}")
+        shape = jax.eval_shape(R, mean[:2]).shape if callable(R) else jnp.shape(R)
+        if R is not None and shape != (3, 3):
+            raise ValueError(f"R: expected shape (3, 3), got {shape}")
     # Performance on XLA:CPU (where each output of a loop fusion recomputes everything it
     # uses, and a while loop's body runs on one thread): all trigonometry depends on the
     # controls only and is done for every step at once, before the scan, as its inputs. The
@@ -623,8 +626,14 @@ def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple):
             tr = jax.tree.map(lambda *a: jnp.stack(a, axis=-1), *tr)
         t = st.advance(cs, sn, st.control(tr, model))
         Ps = tuple(_cov_step(P, t, q) for P in Ps)
-        Ps = tuple(P if R is None else _expected_update(P, R) for P, R in zip(Ps, Rs, strict=True))
         x, y = x + t.DX, y + t.DY
+
+        def sensor(R):  # a position-dependent R: at the predicted mean
+            return jnp.asarray(R(jnp.stack([x, y])), dtype) if callable(R) else R
+
+        Ps = tuple(
+            P if R is None else _expected_update(P, sensor(R)) for P, R in zip(Ps, Rs, strict=True)
+        )
         return (x, y, t.cos, t.sin, Ps), jnp.stack([x, y, *(p for P in Ps for p in P)])
 
     init = (mean[0], mean[1], jnp.cos(mean[2]), jnp.sin(mean[2]), (P,) * len(Rs))

@@ -10,8 +10,10 @@ One episode: sample the true start pose from the start belief; then, until it en
 2. execute ``d.controls[0]`` on the TRUE pose, with an actuator error ``w ~ N(0, Q)`` drawn
    once per step and entering every piece's twist by the scenario's noise model
    (:func:`jaxnav.dynamics.noise_gains`: a braked piece stays put), exact arc motion;
-3. observe ``z = x_true + v``, ``v ~ N(0, R)`` (the paper's absolute localisation sensor);
-4. update the belief: ``update(predict(belief, d.controls[0], dt, Q), z, R)``.
+3. observe ``z = x_true + v``, ``v ~ N(0, R(x_true))`` (the paper's absolute localisation
+   sensor; ``R(p)`` is :meth:`Scenario.sensor_cov`, ``R`` itself without beacons);
+4. update the belief: ``b⁻ = predict(belief, d.controls[0], dt, Q)``, then
+   ``update(b⁻, z, R(b⁻.mean))``.
 
 It ends when the planner reports ``AT_GOAL`` (the estimate is in the goal area: success),
 when the true vehicle disk touches an obstacle (collision: checked at the sampled true
@@ -247,12 +249,12 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
         )
         samples = _step_samples(s.x, noisy, dt)
         x = samples[-1]
-        z = x + chol_r @ jax.random.normal(kv, (3,), dtype)
-        b = belief_lib.update(
-            belief_lib.predict(s.b, pieces, dt, scenario.Q, config.model, scenario.noise_model),
-            z,
-            scenario.R,
+        # the sensor's noise where the vehicle is; the filter's R where it believes it is
+        z = x + scenario.sensor_scale(x[:2]) * (chol_r @ jax.random.normal(kv, (3,), dtype))
+        predicted = belief_lib.predict(
+            s.b, pieces, dt, scenario.Q, config.model, scenario.noise_model
         )
+        b = belief_lib.update(predicted, z, scenario.sensor_cov(predicted.mean[:2]))
         clearance = _clearance(samples, scenario)
         # gear changes, in the order the pieces are driven
         gear, cusps = s.gear, s.cusps

@@ -32,6 +32,7 @@ __all__ = [
     "greedy",
     "lookup",
     "segments",
+    "sigma_grid",
     "table_for",
 ]
 
@@ -115,7 +116,8 @@ class CostToGo:
             blocked); every fourth entry is a lattice position.
         origin: (2,) position of lattice point (0, 0).
         cell: lattice spacing, world units.
-        sigma: σ of the costly band round obstacles, world units.
+        sigma: σ of the costly band round obstacles, world units: one number, or (with
+            beacons) one per entry of the clearance grid (:func:`sigma_grid`).
         band_weight: extra cost rate at an obstacle's edge.
         v_max: the vehicle's speed (lengths to seconds).
         turning_radius: the vehicle's turning radius, world units.
@@ -130,7 +132,7 @@ class CostToGo:
     clearance: Float[Array, "FX FY"]
     origin: Float[Array, 2]
     cell: Float[Array, ""]
-    sigma: Float[Array, ""]
+    sigma: Float[Array, ""] | Float[Array, "FX FY"]
     band_weight: Float[Array, ""]
     v_max: Float[Array, ""]
     turning_radius: Float[Array, ""]
@@ -204,8 +206,27 @@ def _steady_sigma(v: float, Q: bytes, R: bytes, P: bytes, dt: float, updates: in
 
 
 def band_sigma(scenario: Scenario, lattice: Lattice) -> float:
-    """The σ of the costly band: the lattice's own, else :func:`expected_sigma`."""
+    """The σ of the costly band: the lattice's own, else :func:`expected_sigma` (with
+    beacons: at a beacon, where the sensor is best; :func:`sigma_grid` elsewhere)."""
     return lattice.band_sigma if lattice.band_sigma is not None else expected_sigma(scenario)
+
+
+def sigma_grid(scenario: Scenario, xs: np.ndarray, ys: np.ndarray, levels: int = 128):
+    """:func:`expected_sigma` with the sensor of each position ``(xs[i], ys[j])``: a grid
+    (len(xs), len(ys)) for a scenario with beacons, whose sensor std grows away from them
+    (:meth:`jaxnav.scenarios.Scenario.sensor_scale`); the steady state is computed at
+    ``levels`` scales between the least and the largest on the grid and interpolated.
+    """
+    grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1)
+    beacons = np.asarray(scenario.beacons, np.float64)
+    d = np.min(np.linalg.norm(grid[:, :, None, :] - beacons, axis=-1), axis=-1)
+    scale = 1.0 + float(scenario.sensing_gain) * d
+    levels_at = np.geomspace(scale.min(), max(scale.max(), scale.min() * (1 + 1e-9)), levels)
+    R = np.asarray(scenario.R, np.float64)
+    sigmas = [
+        expected_sigma(dataclasses.replace(scenario, R=jnp.asarray(k * k * R))) for k in levels_at
+    ]
+    return np.interp(scale, levels_at, sigmas)
 
 
 def _extent(scenario: Scenario, lattice: Lattice) -> tuple[float, float, float, float]:
@@ -256,6 +277,8 @@ def _key(scenario: Scenario, sigma: float, cell: float, lattice: Lattice) -> np.
             np.asarray(scenario.segments, np.float64).ravel(),
             np.asarray(scenario.segment_radii, np.float64),
             np.asarray(scenario.polygons, np.float64).ravel(),
+            np.asarray(scenario.beacons, np.float64).ravel(),
+            np.asarray(scenario.sensing_gain, np.float64).reshape(1),
         ]
     )
 
@@ -360,8 +383,16 @@ def _solve(
         return _bilinear(fine, _FINE * (u + offx / cell), _FINE * (w + offy / cell))
 
     sample_clear = jax.vmap(jax.vmap(jax.vmap(along)))(dx, dy)  # (A, H, S, X, Y)
-    rates = _rate(sample_clear, sigma, band_weight)
-    start_rate = _rate(clear, sigma, band_weight)
+    start_sigma = sample_sigma = sigma
+    if sigma.ndim == 2:  # the band's σ where each sample is (beacons: sigma_grid)
+
+        def sigma_along(offx, offy):
+            return _bilinear(sigma, _FINE * (u + offx / cell), _FINE * (w + offy / cell))
+
+        sample_sigma = jax.vmap(jax.vmap(jax.vmap(sigma_along)))(dx, dy)
+        start_sigma = sigma[::_FINE, ::_FINE]
+    rates = _rate(sample_clear, sample_sigma, band_weight)
+    start_rate = _rate(clear, start_sigma, band_weight)
     mean_rate = (start_rate[None, None] + jnp.sum(rates, axis=2)) / (samples + 1)
     duration = tau * jnp.asarray(bins, dtype)[:, None, None, None]
     cost = jnp.where(jnp.isfinite(mean_rate), duration * mean_rate, _BIG)  # (A, H, X, Y)
@@ -481,7 +512,7 @@ def build(scenario: Scenario, lattice: Lattice | None = None) -> CostToGo:
         turning_radius=r.astype(cell.dtype),
         goal=scenario.goal,
         goal_eps=scenario.goal_eps,
-        key=jnp.asarray(_key(scenario, float(sigma), float(cell), lattice)),
+        key=jnp.asarray(_key(scenario, band_sigma(scenario, lattice), float(cell), lattice)),
         sweeps=sweeps,
         samples=kwargs["samples"],
         tau=2 * math.pi / (lattice.headings * float(scenario.omega_max)),
@@ -513,11 +544,19 @@ def _solve_args(scenario: Scenario, lattice: Lattice | None):
         )
     dtype = scenario.start.dtype
     length = float(scenario.v_max) / float(scenario.omega_max) * 2 * math.pi / lattice.headings
+    sigma = band_sigma(scenario, lattice)
+    if lattice.band_sigma is None and scenario.beacons.shape[0]:
+        fine = cell / _FINE * np.arange(_FINE * (max(nx, ny) - 1) + 1)
+        sigma = sigma_grid(
+            scenario,
+            extent[0] + fine[: _FINE * (nx - 1) + 1],
+            extent[2] + fine[: _FINE * (ny - 1) + 1],
+        )
     args = (
         scenario.traced(),
         jnp.asarray([extent[0], extent[2]], dtype),
         jnp.asarray(cell, dtype),
-        jnp.asarray(band_sigma(scenario, lattice), dtype),
+        jnp.asarray(sigma, dtype),
         jnp.asarray(lattice.band_weight, dtype),
         jnp.asarray(lattice.heading_tolerance, dtype),
     )
@@ -638,8 +677,11 @@ def _primitive_ends(table: CostToGo, pose, repeat: int = 1):
     clear = _bilinear(table.clearance, u, w)  # (A, S)
     u0 = (pose[0] - table.origin[0]) / fine
     w0 = (pose[1] - table.origin[1]) / fine
-    start = _rate(_bilinear(table.clearance, u0, w0), table.sigma, table.band_weight)
-    rate = (start + jnp.sum(_rate(clear, table.sigma, table.band_weight), -1)) / (samples + 1)
+    sigma0 = sigma = table.sigma
+    if sigma.ndim == 2:  # per position (beacons)
+        sigma0, sigma = _bilinear(sigma, u0, w0), _bilinear(sigma, u, w)
+    start = _rate(_bilinear(table.clearance, u0, w0), sigma0, table.band_weight)
+    rate = (start + jnp.sum(_rate(clear, sigma, table.band_weight), -1)) / (samples + 1)
     ends = jnp.stack([pose[0] + dx[:, -1], pose[1] + dy[:, -1], pose[2] + turn[:, -1]], -1)
     return repeat * table.tau * rate, ends
 

@@ -29,6 +29,9 @@ Scenarios are stored as TOML (read with :mod:`tomllib`, written with ``tomli_w``
     segments = [[8, 16, 11, 16]]     # walls (x0, y0, x1, y1); optional
     segment_radius = 0.05            # their half-thickness: one number or one per wall
     polygons = [[[6, 11], [7, 11], [7, 12]]]  # filled, >= 3 vertices, not self-intersecting
+    [sensing]                        # optional: sensor std grows away from beacons
+    beacons = [[10.0, 12.0]]         # (B, 2)
+    gain = 0.5                       # std at p: sensor std * (1 + gain * distance to nearest)
     [map]
     bounds = [5.0, 15.0, 10.0, 18.0] # xmin, xmax, ymin, ymax, for plots (optional)
 
@@ -90,7 +93,12 @@ class Scenario:
         v_max: speed of the Reeds-Shepp controls (units/s), > 0.
         omega_max: turn rate on arcs (rad/s), > 0; turning radius = v_max / omega_max.
         Q: actuator noise covariance (2, 2) on (v, omega).
-        R: sensor noise covariance (3, 3) on the observed pose.
+        R: sensor noise covariance (3, 3) on the observed pose, at a beacon (or everywhere
+            without beacons).
+        beacons: positions (B, 2) near which the sensor is best; B may be 0.
+        sensing_gain: growth of the sensor std with the distance d to the nearest beacon,
+            per world unit: the covariance at p is ``(1 + sensing_gain · d)² R``
+            (:meth:`Scenario.sensor_cov`); 0 without beacons.
         noise_model: how the actuator error enters the commanded twist (static), one of
             :data:`jaxnav.dynamics.NOISE_MODELS`: ``"additive"`` (the paper's, default)
             or ``"proportional"``; in both a braked vehicle (zero command) holds its pose.
@@ -112,6 +120,8 @@ class Scenario:
     omega_max: Float[Array, ""]
     Q: Float[Array, "2 2"]
     R: Float[Array, "3 3"]
+    beacons: Float[Array, "B 2"]
+    sensing_gain: Float[Array, ""]
     noise_model: str = "additive"
     name: str = "scenario"
     bounds: tuple[float, float, float, float] | None = None
@@ -125,6 +135,28 @@ class Scenario:
     def has_walls(self) -> bool:
         """Whether the world has walls or polygons (beside point obstacles)."""
         return self.segments.shape[0] + self.polygons.shape[0] > 0
+
+    def sensor_scale(self, xy: Float[Array, 2]) -> Float[Array, ""]:
+        """The factor of the sensor's std at position ``xy`` (jit-safe): ``1 + sensing_gain
+        · distance to the nearest beacon``; 1 without beacons."""
+        if self.beacons.shape[0] == 0:
+            return jnp.ones((), self.R.dtype)
+        xy = jnp.asarray(xy, self.R.dtype)
+        return 1.0 + self.sensing_gain * jnp.min(jnp.linalg.norm(self.beacons - xy[None], axis=-1))
+
+    def sensor_cov(self, xy: Float[Array, 2]) -> Float[Array, "3 3"]:
+        """The sensor noise covariance at position ``xy`` (jit-safe): ``sensor_scale(xy)² R``;
+        ``R`` itself without beacons.
+
+        >>> s = load("light-dark")
+        >>> d = float(jnp.linalg.norm(s.start[:2] - s.beacons[0]))
+        >>> bool(jnp.allclose(s.sensor_cov(s.start[:2]), (1 + s.sensing_gain * d) ** 2 * s.R))
+        True
+        """
+        if self.beacons.shape[0] == 0:
+            return self.R
+        scale = self.sensor_scale(xy)
+        return (scale * scale) * self.R
 
     @property
     def turning_radius(self) -> Float[Array, ""]:
@@ -368,6 +400,8 @@ def make_scenario(
     actuator_cov=None,
     sensor_std=None,
     sensor_cov=None,
+    beacons=(),
+    sensing_gain: float = 0.0,
     noise_model: str = "additive",
     name: str = "scenario",
     bounds=None,
@@ -405,6 +439,8 @@ def make_scenario(
         actuator_cov=actuator_cov,
         sensor_std=sensor_std,
         sensor_cov=sensor_cov,
+        beacons=beacons,
+        sensing_gain=sensing_gain,
         noise_model=noise_model,
         name=name,
         bounds=bounds,
@@ -431,6 +467,8 @@ _TOML_PATHS = {
     "sensor_std": "noise.sensor_std",
     "sensor_cov": "noise.sensor_cov",
     "noise_model": "noise.model",
+    "beacons": "sensing.beacons",
+    "sensing_gain": "sensing.gain",
     "name": "name",
     "bounds": "map.bounds",
 }
@@ -458,6 +496,16 @@ def _build(names: dict[str, str], given: dict, dtype) -> Scenario:
     seg_radii = _finite_array(names["segment_radius"], seg_radii, (len(segments),))
     if np.any(seg_radii < 0):
         raise ValueError(f"{names['segment_radius']} must be >= 0, got {seg_radii.tolist()}")
+    beacons = given["beacons"]
+    beacons = np.zeros((0,)) if beacons is None else _numeric(names["beacons"], beacons)
+    beacons = np.zeros((0, 2)) if beacons.shape == (0,) else beacons
+    beacons = _finite_array(names["beacons"], beacons, (None, 2))
+    gain = _nonnegative(names["sensing_gain"], given["sensing_gain"])
+    if (gain > 0) != (len(beacons) > 0):
+        raise ValueError(
+            f"{names['sensing_gain']} and {names['beacons']} go together: a gain > 0 needs "
+            f"beacons and beacons need a gain > 0, got gain {gain} and {len(beacons)} beacons"
+        )
     bounds, name, noise_model = given["bounds"], given["name"], given["noise_model"]
     if bounds is not None:
         bounds = tuple(float(b) for b in _finite_array(names["bounds"], bounds, (4,)))
@@ -481,6 +529,8 @@ def _build(names: dict[str, str], given: dict, dtype) -> Scenario:
         omega_max=_positive(names["omega_max"], given["omega_max"]),
         Q=covariance("actuator", 2),
         R=covariance("sensor", 3),
+        beacons=beacons,
+        sensing_gain=gain,
     )
     dtype = _dtype(dtype)
     arrays = {k: jnp.asarray(v, dtype=dtype) for k, v in values.items()}
@@ -526,6 +576,8 @@ def check_scenario(scenario: Scenario) -> None:
         "omega_max": (),
         "Q": (2, 2),
         "R": (3, 3),
+        "beacons": (jnp.shape(scenario.beacons)[0] if jnp.ndim(scenario.beacons) == 2 else None, 2),
+        "sensing_gain": (),
     }
     for field, shape in shapes.items():
         got = jnp.shape(getattr(scenario, field))
@@ -540,6 +592,8 @@ def check_scenario(scenario: Scenario) -> None:
     for field in ("goal_eps", "v_max", "omega_max"):
         _positive(f"scenario.{field}", getattr(scenario, field))
     _nonnegative("scenario.vehicle_radius", scenario.vehicle_radius)
+    _nonnegative("scenario.sensing_gain", scenario.sensing_gain)
+    _finite_array("scenario.beacons", scenario.beacons, shapes["beacons"])
     for field in ("obstacle_radii", "segment_radii"):
         if np.any(np.asarray(getattr(scenario, field)) < 0):
             raise ValueError(f"scenario.{field} must be >= 0")
@@ -567,6 +621,7 @@ _SCHEMA = {
     "vehicle": ("v_max", "omega_max", "radius"),
     "noise": ("model", "actuator_std", "actuator_cov", "sensor_std", "sensor_cov"),
     "obstacles": ("points", "radii", "segments", "segment_radius", "polygons"),
+    "sensing": ("beacons", "gain"),
     "map": ("bounds",),
 }
 
@@ -599,6 +654,7 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
     start, goal = _table(doc, "start", source), _table(doc, "goal", source)
     vehicle, noise = _table(doc, "vehicle", source), _table(doc, "noise", source)
     obstacles, map_ = _table(doc, "obstacles", source), _table(doc, "map", source)
+    sensing = _table(doc, "sensing", source)
     for table, key in ((start, "start"), (goal, "goal")):
         if "pose" not in table:
             raise ValueError(f"{source}: missing field {key}.pose (x, y, yaw)")
@@ -622,6 +678,8 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
             sensor_std=noise.get("sensor_std"),
             sensor_cov=noise.get("sensor_cov"),
             noise_model=noise.get("model", "additive"),
+            beacons=sensing.get("beacons", ()),
+            sensing_gain=sensing.get("gain", 0.0),
             name=doc.get("name", source),
             bounds=map_.get("bounds"),
         )
@@ -660,6 +718,8 @@ def to_dict(scenario: Scenario) -> dict:
     if scenario.polygons.shape[0]:
         polys = np.asarray(scenario.polygons, np.float64)
         doc["obstacles"]["polygons"] = [_unpadded(p).tolist() for p in polys]
+    if scenario.beacons.shape[0]:
+        doc["sensing"] = {"beacons": lst(scenario.beacons), "gain": float(scenario.sensing_gain)}
     if scenario.bounds is not None:
         doc["map"] = {"bounds": list(scenario.bounds)}
     return doc

@@ -127,7 +127,13 @@ def horizon_risk(
         bs = updated
         if bs is None:
             bs = belief_lib.rollout(
-                b, us, config.dt, scenario.Q, config.model, scenario.noise_model, R=scenario.R
+                b,
+                us,
+                config.dt,
+                scenario.Q,
+                config.model,
+                scenario.noise_model,
+                R=scenario.sensor_cov,
             )
     return risk_lib.collision_bound(
         b, us, config.dt, scenario, config.model, config.risk_substeps, beliefs=bs
@@ -185,7 +191,7 @@ def score_controls(
     params = reward_params(scenario, config.k_sigma)
     args = (config.dt, scenario.Q, config.model, scenario.noise_model)
     if with_risk and config.risk_updates:  # one scan for both covariances
-        bs, updated = belief_lib.rollout_pair(b, us, *args, scenario.R)
+        bs, updated = belief_lib.rollout_pair(b, us, *args, scenario.sensor_cov)
     else:
         bs, updated = belief_lib.rollout(b, us, *args), None
     value = reward_lib.reward(bs.mean, bs.cov, params, config.ellipse)
