@@ -122,7 +122,7 @@ def test_sensing_round_trips_through_toml_and_bad_tables_are_refused(tmp_path):
     scenarios.save(s, tmp_path / "ld.toml")
     again = scenarios.load(tmp_path / "ld.toml")
     np.testing.assert_array_equal(np.asarray(again.beacons), np.asarray(s.beacons))
-    assert float(again.sensing_gain) == float(s.sensing_gain) == 2.0
+    assert float(again.sensing_gain) == float(s.sensing_gain) == 0.7
     assert scenarios.to_dict(again) == scenarios.to_dict(s)
     assert "sensing" not in scenarios.to_dict(scenarios.load("room"))
     doc = scenarios.to_dict(s)
