@@ -113,8 +113,8 @@ def _capsule(segment, radius: float, arc_points: int = 12) -> np.ndarray:
 
 
 def plot_map(ax: Axes, scenario: Scenario):
-    """Obstacles (points with their radii, walls, polygons), the goal area and pose, and the
-    start pose."""
+    """Obstacles (points with their radii, walls, polygons), beacons, the goal area and
+    pose, and the start pose."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     obstacles = np.asarray(scenario.obstacles)
@@ -129,6 +129,9 @@ def plot_map(ax: Axes, scenario: Scenario):
     for i, outline in enumerate(shapes):
         label = "walls" if i == 0 else None
         ax.add_patch(Polygon(outline, closed=True, color="0.3", alpha=0.6, label=label))
+    if scenario.beacons.shape[0]:
+        beacons = np.asarray(scenario.beacons)
+        ax.plot(beacons[:, 0], beacons[:, 1], "*", color="gold", mec="0.3", ms=13, label="beacons")
     goal, start = np.asarray(scenario.goal), np.asarray(scenario.start)
     eps_radius = float(np.sqrt(scenario.goal_eps))
     ax.add_patch(Circle(goal[:2], eps_radius, color="tab:green", alpha=0.3))

@@ -73,6 +73,19 @@ def test_bad_scenario_files_give_one_line(tmp_path, capsys):
     assert line.startswith("jaxnav: error:") and "bad.toml" in line
     assert cli.main(["run", str(tmp_path / "missing.toml")]) == 2
     assert "missing.toml" in one_error_line(capsys)
+    # a bad table of the richer worlds: one line naming its TOML path, and nothing written
+    polygon = tmp_path / "polygon.toml"
+    polygon.write_text(
+        bad.read_text().replace("name = [unclosed\n", "")
+        + "[start]\npose = [0, 0, 0]\nstd = [0.1, 0.1, 0.1]\n[goal]\npose = [5, 0, 0]\n"
+        + "[noise]\nactuator_std = [0.1, 0.1]\nsensor_std = [0.1, 0.1, 0.1]\n"
+        + "[obstacles]\npolygons = [[[2, -1], [3, 1], [3, -1], [2, 1]]]\n"
+    )
+    out = tmp_path / "out"
+    assert cli.main(["run", str(polygon), "--out", str(out)]) == 2
+    line = one_error_line(capsys)
+    assert "polygon.toml" in line and "obstacles.polygons[0] intersects itself" in line
+    assert not out.exists()
 
 
 def test_sweep_into_a_foreign_folder_gives_one_line_and_touches_nothing(tmp_path, capsys):

@@ -177,3 +177,19 @@ def test_light_dark_goes_past_the_beacon_and_without_it_through_the_short_doorwa
     assert np.sum(outcome == Outcome.GOAL) >= 7 and np.sum(outcome == Outcome.COLLISION) == 0
     heights = crossing_heights(np.asarray(eps.true_poses)[outcome == Outcome.GOAL])
     assert np.all(np.abs(heights - 7.0) < 0.4), heights
+
+
+def test_plot_map_marks_the_beacons():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jaxnav import plotting
+
+    s = scenarios.load("light-dark")
+    fig, ax = plt.subplots()
+    plotting.plot_map(ax, s)
+    (line,) = [ln for ln in ax.lines if ln.get_label() == "beacons"]
+    np.testing.assert_array_equal(np.stack(line.get_data(), 1), np.asarray(s.beacons))
+    plt.close(fig)
