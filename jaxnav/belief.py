@@ -45,11 +45,13 @@ __all__ = [
     "check_dt",
     "make_belief",
     "predict",
+    "predict_mover",
     "predict_within",
     "rollout",
     "rollout_means",
     "rollout_pair",
     "update",
+    "update_mover",
 ]
 
 
@@ -445,6 +447,42 @@ def update(
     IKH = eye3 - K @ H
     cov = IKH @ P @ IKH.T + K @ R @ K.T
     return Belief(mean, _symmetric(cov))
+
+
+def predict_mover(
+    mean: Float[ArrayLike, " 4"], cov: Float[ArrayLike, "4 4"], t
+) -> tuple[Array, Array]:
+    """A moving obstacle's state (x, y, vx, vy) ``t`` seconds on, at constant velocity:
+    ``F = [[I, t I], [0, I]]``, ``(F m, F P Fᵀ)``, so the position's covariance is
+    ``P_pp + t (P_pv + P_vp) + t² P_vv``.
+
+    >>> import jax.numpy as jnp
+    >>> P0 = jnp.diag(jnp.array([0.0, 0.0, 0.01, 0.01]))
+    >>> m, P = predict_mover(jnp.array([0.0, 0.0, 1.0, 0.0]), P0, 2.0)
+    >>> m.tolist(), round(float(P[0, 0]), 4)
+    ([2.0, 0.0, 1.0, 0.0], 0.04)
+    """
+    mean, cov = jnp.asarray(mean), jnp.asarray(cov)
+    t = jnp.asarray(t, mean.dtype)
+    eye = jnp.eye(2, dtype=mean.dtype)
+    F = jnp.block([[eye, t * eye], [jnp.zeros_like(eye), eye]])
+    return F @ mean, _symmetric(F @ cov @ F.T)
+
+
+def update_mover(
+    mean: Float[ArrayLike, " 4"],
+    cov: Float[ArrayLike, "4 4"],
+    z: Float[ArrayLike, " 2"],
+    R: Float[ArrayLike, "2 2"],
+) -> tuple[Array, Array]:
+    """Kalman update of a mover's state by a measurement ``z = (x, y) + v``, ``v ~ N(0, R)``
+    (Joseph form, symmetrised)."""
+    mean, cov = jnp.asarray(mean), jnp.asarray(cov)
+    H = jnp.eye(2, 4, dtype=mean.dtype)
+    S = _symmetric(H @ cov @ H.T + R)
+    K = cho_solve(cho_factor(S, lower=True), H @ cov).T
+    IKH = jnp.eye(4, dtype=mean.dtype) - K @ H
+    return mean + K @ (z - H @ mean), _symmetric(IKH @ cov @ IKH.T + K @ R @ K.T)
 
 
 def _symmetric(M: Array) -> Array:

@@ -26,6 +26,7 @@ episode goes on), or at ``max_steps``. So ``collision`` holds exactly when ``min
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -53,6 +54,10 @@ __all__ = [
     "simulate_core",
     "simulate_many",
 ]
+
+_MOVER_STREAM = 0x6D6F7665
+"""The movers' draws (true states, measurement noise) use ``fold_in(key, _MOVER_STREAM)``
+of the start and sensor keys: a world without movers draws exactly what it did before."""
 
 _MPPI_STREAM = 0x6D707069
 """MPPI's perturbations use ``fold_in(kw, _MPPI_STREAM)`` of the step's actuator key ``kw``:
@@ -113,6 +118,9 @@ class Episode(NamedTuple):
         risks: (T,) predicted collision bound of each decision over its horizon
             (:attr:`jaxnav.planner.Decision.risk`).
         metrics: :class:`Metrics`.
+        mover_positions: (T+1, K, 2) the movers' true positions (K = 0: none).
+        mover_means: (T+1, K, 2) the vehicle's estimates of their positions.
+        mover_covs: (T+1, K, 2, 2) the covariances of those estimates.
     """
 
     true_poses: Float[Array, "T1 3"]
@@ -124,11 +132,44 @@ class Episode(NamedTuple):
     rewards: Float[Array, " T"]
     risks: Float[Array, " T"]
     metrics: Metrics
+    mover_positions: Float[Array, "T1 K 2"]
+    mover_means: Float[Array, "T1 K 2"]
+    mover_covs: Float[Array, "T1 K 2 2"]
 
 
 def _clearance(poses: Float[Array, "K 3"], scenario: Scenario) -> Float[Array, ""]:
     """Least distance between vehicle disks at ``poses`` and the obstacles."""
     return jnp.min(geometry.clearance(poses[:, :2], scenario))
+
+
+def _draw_movers(key, scenario: Scenario) -> Float[Array, "M 4"]:
+    """True mover states drawn from the scenario's estimate (any PSD covariance)."""
+    if scenario.movers.shape[0] == 0:
+        return scenario.movers
+    w, v = jnp.linalg.eigh(scenario.mover_covs)
+    roots = v * jnp.sqrt(jnp.maximum(w, 0.0))[:, None, :]
+    draws = jax.random.normal(key, scenario.movers.shape, scenario.movers.dtype)
+    return scenario.movers + jnp.einsum("kij,kj->ki", roots, draws)
+
+
+def _track_movers(belief, movers, key, dt, chol_r):
+    """The vehicle's estimate of the movers one step on: predicted at constant velocity,
+    then updated by their true positions seen with the sensor's position noise."""
+    means, covs = belief
+    if means.shape[0] == 0:
+        return belief
+    z = movers[:, :2] + jax.random.normal(key, movers[:, :2].shape, movers.dtype) @ chol_r[:2, :2].T
+    R = chol_r[:2, :2] @ chol_r[:2, :2].T
+    predicted = jax.vmap(belief_lib.predict_mover, (0, 0, None))(means, covs, dt)
+    return jax.vmap(belief_lib.update_mover, (0, 0, 0, None))(*predicted, z, R)
+
+
+def _mover_clearance(poses: Float[Array, "S 3"], movers: Float[Array, "S M 2"], scenario):
+    """Least distance between the vehicle disks at ``poses`` and the movers there then."""
+    if scenario.movers.shape[0] == 0:
+        return jnp.asarray(jnp.finfo(poses.dtype).max, poses.dtype)
+    gap = jnp.linalg.norm(poses[:, None, :2] - movers, axis=-1) - scenario.mover_radii[None, :]
+    return jnp.min(gap) - scenario.vehicle_radius
 
 
 def _step_samples(x: Float[Array, 3], pieces, dt) -> Float[Array, "K 3"]:
@@ -153,6 +194,8 @@ class _State(NamedTuple):
     clearance: Float[Array, ""]
     margin: Float[Array, ""]
     nominal: Float[Array, "K 2"]
+    movers: Float[Array, "M 4"]  # true states
+    mover_belief: tuple  # (means (M, 4), covs (M, 4, 4)): the vehicle's estimate
     history: tuple
 
 
@@ -198,6 +241,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
         key, k0 = jax.random.split(key)
         x0 = scenario.start + chol_start @ jax.random.normal(k0, (3,), dtype)
         b0 = scenario.belief
+        movers = _draw_movers(jax.random.fold_in(k0, _MOVER_STREAM), scenario)
         records = (
             jnp.broadcast_to(x0, (size + 1, 3)),
             jnp.broadcast_to(b0.mean, (size + 1, 3)),
@@ -207,9 +251,17 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             jnp.zeros((size,), dtype),
             jnp.zeros((size,), dtype),
             jnp.zeros((size,), dtype),
+            jnp.broadcast_to(movers[:, :2], (size + 1, *movers[:, :2].shape)),
+            jnp.broadcast_to(scenario.movers[:, :2], (size + 1, *movers[:, :2].shape)),
+            jnp.broadcast_to(
+                scenario.mover_covs[:, :2, :2], (size + 1, *scenario.mover_covs[:, :2, :2].shape)
+            ),
         )
         margin0 = reward_lib.obstacle_margin(b0.mean[None], b0.cov[None], params, config.ellipse)
-        clearance0 = _clearance(x0[None], scenario)
+        clearance0 = jnp.minimum(
+            _clearance(x0[None], scenario),
+            _mover_clearance(x0[None], movers[None, :, :2], scenario),
+        )
         init = _State(
             t=jnp.zeros((), jnp.int32),
             # a true start that already touches an obstacle is a collision before any decision
@@ -224,6 +276,8 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             margin=margin0,
             # MPPI's warm start; a PlannerConfig carries nothing
             nominal=mppi.initial_nominal(config, dtype) if sampling else jnp.zeros((0, 2), dtype),
+            movers=movers,
+            mover_belief=(scenario.movers, scenario.mover_covs),
             history=records,
         )
         return init
@@ -232,11 +286,17 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
         """One step; ``running=False``: a finished episode of a batch, whose step is
         discarded (its decision need not be searched for)."""
         key, kw, kv = jax.random.split(s.key, 3)
+        # the world as the vehicle knows it now: the movers where it estimates them
+        world = scenario
+        if scenario.movers.shape[0]:
+            world = dataclasses.replace(
+                scenario, movers=s.mover_belief[0], mover_covs=s.mover_belief[1]
+            )
         if sampling:
             k_mppi = jax.random.fold_in(kw, _MPPI_STREAM)
-            d, nominal = mppi.decide(k_mppi, s.b, s.nominal, scenario, config, table)
+            d, nominal = mppi.decide(k_mppi, s.b, s.nominal, world, config, table)
         else:
-            d = planner_lib.plan_core(s.b, scenario, config, table, running, not batched)
+            d = planner_lib.plan_core(s.b, world, config, table, running, not batched)
             nominal = s.nominal
         status = d.status
         stop_here = (status == Status.AT_GOAL) | (
@@ -255,7 +315,16 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             s.b, pieces, dt, scenario.Q, config.model, scenario.noise_model
         )
         b = belief_lib.update(predicted, z, scenario.sensor_cov(predicted.mean[:2]))
-        clearance = _clearance(samples, scenario)
+        # the movers at the same instants, then observed (position, with the sensor's noise)
+        levels = jnp.arange(1, COLLISION_SAMPLES + 1, dtype=dtype) / COLLISION_SAMPLES
+        mover_samples = s.movers[None, :, :2] + (levels * dt)[:, None, None] * s.movers[None, :, 2:]
+        movers = s.movers.at[:, :2].add(dt * s.movers[:, 2:])
+        mover_belief = _track_movers(
+            s.mover_belief, movers, jax.random.fold_in(kv, _MOVER_STREAM), dt, chol_r
+        )
+        clearance = jnp.minimum(
+            _clearance(samples, scenario), _mover_clearance(samples, mover_samples, scenario)
+        )
         # gear changes, in the order the pieces are driven
         gear, cusps = s.gear, s.cusps
         for p in range(pieces.shape[0]):
@@ -266,7 +335,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
         driven = jnp.sum(jnp.abs(pieces[:, 0]) * pieces[:, 2]) * dt
         margin = reward_lib.obstacle_margin(b.mean[None], b.cov[None], params, config.ellipse)
         t = s.t
-        xs, means, covs, us, statuses, arcs, rewards, risks = s.history
+        xs, means, covs, us, statuses, arcs, rewards, risks, mover_xy, mover_m, mover_c = s.history
         moved = (
             xs.at[t + 1].set(x),
             means.at[t + 1].set(b.mean),
@@ -276,6 +345,9 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             arcs.at[t].set(d.first_arc),
             rewards.at[t].set(d.reward),
             risks.at[t].set(d.risk),
+            mover_xy.at[t + 1].set(movers[:, :2]),
+            mover_m.at[t + 1].set(mover_belief[0][:, :2]),
+            mover_c.at[t + 1].set(mover_belief[1][:, :2, :2]),
         )
         # A decision that ends the episode is recorded but not executed.
         ended = (
@@ -287,6 +359,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             arcs.at[t].set(d.first_arc),
             rewards.at[t].set(d.reward),
             risks.at[t].set(d.risk),
+            *s.history[8:],
         )
         collided = clearance < 0
         outcome = jnp.where(
@@ -318,14 +391,21 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             clearance=pick(s.clearance, jnp.minimum(s.clearance, clearance)),
             margin=pick(s.margin, jnp.minimum(s.margin, margin)),
             nominal=pick(s.nominal, nominal),
+            movers=pick(s.movers, movers),
+            mover_belief=jax.tree.map(pick, s.mover_belief, mover_belief),
             history=jax.tree.map(pick, ended, moved),
         )
 
     def episode(s: _State) -> Episode:
-        xs, means, covs, us, statuses, arcs, rewards, risks = s.history
+        xs, means, covs, us, statuses, arcs, rewards, risks, *mover_tracks = s.history
         # repeat the final state after the last executed step
         after = jnp.arange(size + 1) > s.t
         xs = jnp.where(after[:, None], s.x, xs)
+        finals = (s.movers[:, :2], s.mover_belief[0][:, :2], s.mover_belief[1][:, :2, :2])
+        mover_tracks = [
+            jnp.where(after.reshape(-1, *(1,) * final.ndim), final, track)
+            for final, track in zip(finals, mover_tracks, strict=True)
+        ]
         means = jnp.where(after[:, None], s.b.mean, means)
         covs = jnp.where(after[:, None, None], s.b.cov, covs)
         metrics = Metrics(
@@ -340,7 +420,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             min_margin=s.margin,
             goal_error=jnp.linalg.norm(s.x[:2] - scenario.goal[:2]),
         )
-        return Episode(xs, means, covs, us, statuses, arcs, rewards, risks, metrics)
+        return Episode(xs, means, covs, us, statuses, arcs, rewards, risks, metrics, *mover_tracks)
 
     return start, step, episode
 
@@ -404,7 +484,8 @@ def _trim(episode: Episode, max_steps: int, axis: int) -> Episode:
 
     poses = [cut(a, max_steps + 1) for a in episode[:3]]
     steps = [cut(a, max_steps) for a in episode[3:8]]
-    return Episode(*poses, *steps, episode.metrics)
+    movers = [cut(a, max_steps + 1) for a in episode[9:]]
+    return Episode(*poses, *steps, episode.metrics, *movers)
 
 
 def _check_keys(key, batched: bool) -> None:

@@ -23,6 +23,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Ellipse, Polygon
 
+from jaxnav import belief as belief_lib
 from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
 from jaxnav.closed_loop import Episode
@@ -99,6 +100,9 @@ def plot_ellipses(ax: Axes, means, covs, k_sigma: float = 1.0, diagonal: bool = 
     return ax.figure
 
 
+_MOVER = "tab:purple"
+
+
 def _capsule(segment, radius: float, arc_points: int = 12) -> np.ndarray:
     """Outline (K, 2) of the points within ``radius`` of ``segment`` (x0, y0, x1, y1); a
     zero radius gives a hairline."""
@@ -113,8 +117,8 @@ def _capsule(segment, radius: float, arc_points: int = 12) -> np.ndarray:
 
 
 def plot_map(ax: Axes, scenario: Scenario):
-    """Obstacles (points with their radii, walls, polygons), beacons, the goal area and
-    pose, and the start pose."""
+    """Obstacles (points with their radii, walls, polygons), movers (where they are, an
+    arrow for the velocity of one second), beacons, the goal area and pose, the start."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     obstacles = np.asarray(scenario.obstacles)
@@ -129,6 +133,12 @@ def plot_map(ax: Axes, scenario: Scenario):
     for i, outline in enumerate(shapes):
         label = "walls" if i == 0 else None
         ax.add_patch(Polygon(outline, closed=True, color="0.3", alpha=0.6, label=label))
+    for i, (state, r) in enumerate(
+        zip(np.asarray(scenario.movers), np.asarray(scenario.mover_radii), strict=True)
+    ):
+        label = "movers" if i == 0 else None
+        ax.add_patch(Circle(state[:2], max(float(r), 0.02), color=_MOVER, alpha=0.5, label=label))
+        ax.arrow(*state[:2], *state[2:], color=_MOVER, width=0.03, length_includes_head=True)
     if scenario.beacons.shape[0]:
         beacons = np.asarray(scenario.beacons)
         ax.plot(beacons[:, 0], beacons[:, 1], "*", color="gold", mec="0.3", ms=13, label="beacons")
@@ -188,8 +198,10 @@ def plot_cost_to_go(ax: Axes, table: ctg.CostToGo, heading: float, start=None, s
     return ax.figure
 
 
-def plot_decision(ax: Axes, scenario: Scenario, start, decision: Decision, k_sigma=1.0):
-    """The planner's Reeds-Shepp path, the decision's path, and its predicted ellipses."""
+def plot_decision(ax: Axes, scenario: Scenario, start, decision: Decision, k_sigma=1.0, dt=1.0):
+    """The planner's Reeds-Shepp path, the decision's path, and its predicted ellipses;
+    with movers, their predicted positions and ellipses at the same step ends (``dt``:
+    the config's seconds per step)."""
     if not isinstance(decision, Decision):
         raise ValueError(f"decision must be a Decision, got {type(decision).__name__}")
     if np.ndim(decision.status) != 0:
@@ -200,6 +212,17 @@ def plot_decision(ax: Axes, scenario: Scenario, start, decision: Decision, k_sig
     ref, path = np.asarray(ref), np.asarray(path)
     ax.plot(ref[:, 0], ref[:, 1], "--", color="0.5", label="planner path")
     ax.plot(path[:, 0], path[:, 1], "-", color="tab:red", label="decision path")
+    steps = decision.beliefs.mean.shape[0]
+    for state, cov in zip(
+        np.asarray(scenario.movers), np.asarray(scenario.mover_covs), strict=True
+    ):
+        ahead = [belief_lib.predict_mover(state, cov, (j + 1) * dt) for j in range(steps)]
+        means = np.stack([np.asarray(m[:2]) for m, _ in ahead])
+        covs = np.stack([np.asarray(c[:2, :2]) for _, c in ahead])
+        ax.plot(means[:, 0], means[:, 1], "x", color=_MOVER)
+        for m, c in zip(means, covs, strict=True):
+            w, h, angle = ellipse_axes(c, k_sigma, diagonal=False)
+            ax.add_patch(Ellipse(m, w, h, angle=angle, fill=False, ls="--", color=_MOVER))
     return plot_ellipses(ax, decision.beliefs.mean, decision.beliefs.cov, k_sigma, color="tab:red")
 
 
@@ -210,6 +233,9 @@ def plot_episode(ax: Axes, episode: Episode, k_sigma=1.0, label="episode", color
     true, means = np.asarray(episode.true_poses[:n]), np.asarray(episode.means[:n])
     ax.plot(true[:, 0], true[:, 1], "-", color=color, label=f"{label}: true")
     ax.plot(means[:, 0], means[:, 1], "o", ms=3, color=color, label=f"{label}: estimate")
+    movers = np.asarray(episode.mover_positions[:n])
+    for k in range(movers.shape[1]):
+        ax.plot(movers[:, k, 0], movers[:, k, 1], ".-", color=_MOVER, lw=0.8, ms=3)
     return plot_ellipses(ax, means, np.asarray(episode.covs[:n]), k_sigma, color=color)
 
 
@@ -391,7 +417,8 @@ def plot_sweep_paths(ax: Axes, episodes_by_sigma: Mapping[float, Episode], cmap=
 def animate_episode(
     path: str | os.PathLike, scenario: Scenario, episode: Episode, fps: int = 4, k_sigma=1.0
 ) -> Figure:
-    """Save an episode as an animated GIF: one frame per step (true pose, estimate, ellipse).
+    """Save an episode as an animated GIF: one frame per step (true pose, estimate, ellipse;
+    each mover where it is, and the ellipse of the vehicle's estimate of it).
 
     Frame ``t`` shows the true path and the estimates up to step ``t`` and the belief
     ellipse at ``t``; there are ``steps + 1`` frames. The file appears complete or not at
@@ -411,6 +438,17 @@ def animate_episode(
     (true_line,) = ax.plot([], [], "-", color="tab:blue", label="true")
     (estimate,) = ax.plot([], [], "o", ms=3, color="tab:orange", label="estimate")
     ellipse = ax.add_patch(Ellipse((0, 0), 0, 0, fill=False, color="tab:orange"))
+    movers, radii = np.asarray(episode.mover_positions[:n]), np.asarray(scenario.mover_radii)
+    mover_means, mover_covs = (
+        np.asarray(episode.mover_means[:n]),
+        np.asarray(episode.mover_covs[:n]),
+    )
+    discs = [
+        ax.add_patch(Circle((0, 0), max(float(r), 0.02), color=_MOVER, alpha=0.6)) for r in radii
+    ]
+    guesses = [
+        ax.add_patch(Ellipse((0, 0), 0, 0, fill=False, ls="--", color=_MOVER)) for _ in radii
+    ]
     ax.legend(loc="lower right", fontsize=7)
 
     def frame(t):
@@ -421,8 +459,15 @@ def animate_episode(
         ellipse.set_width(w)
         ellipse.set_height(h)
         ellipse.set_angle(angle)
+        for k, (disc, guess) in enumerate(zip(discs, guesses, strict=True)):
+            disc.set_center(movers[t, k])
+            w, h, angle = ellipse_axes(mover_covs[t, k], k_sigma, diagonal=False)
+            guess.set_center(mover_means[t, k])
+            guess.set_width(w)
+            guess.set_height(h)
+            guess.set_angle(angle)
         ax.set_title(f"{scenario.name}: step {t} of {n - 1}")
-        return true_line, estimate, ellipse
+        return true_line, estimate, ellipse, *discs, *guesses
 
     movie = animation.FuncAnimation(fig, frame, frames=n, blit=False)
     tmp = path.with_name(f".{path.stem}.tmp.gif")

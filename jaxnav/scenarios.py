@@ -29,6 +29,11 @@ Scenarios are stored as TOML (read with :mod:`tomllib`, written with ``tomli_w``
     segments = [[8, 16, 11, 16]]     # walls (x0, y0, x1, y1); optional
     segment_radius = 0.05            # their half-thickness: one number or one per wall
     polygons = [[[6, 11], [7, 11], [7, 12]]]  # filled, >= 3 vertices, not self-intersecting
+    [[movers]]                       # optional, one table per moving obstacle
+    position = [9.0, 10.0]           # where it is now
+    velocity = [0.0, 1.0]            # its constant velocity, as far as is known ...
+    velocity_std = [0.1, 0.1]        # ... and how far not (the true one is drawn from it)
+    radius = 0.3
     [sensing]                        # optional: sensor std grows away from beacons
     beacons = [[10.0, 12.0]]         # (B, 2)
     gain = 0.5                       # std at p: sensor std * (1 + gain * distance to nearest)
@@ -95,6 +100,11 @@ class Scenario:
         Q: actuator noise covariance (2, 2) on (v, omega).
         R: sensor noise covariance (3, 3) on the observed pose, at a beacon (or everywhere
             without beacons).
+        movers: moving obstacles' estimated states (K, 4) = (x, y, vx, vy) now, moving at
+            constant velocity; K may be 0 (the closed loop replaces them with its estimate
+            at every step).
+        mover_covs: covariance (K, 4, 4) of each mover's state estimate.
+        mover_radii: radius of each mover (K,), >= 0.
         beacons: positions (B, 2) near which the sensor is best; B may be 0.
         sensing_gain: growth of the sensor std with the distance d to the nearest beacon,
             per world unit: the covariance at p is ``(1 + sensing_gain · d)² R``
@@ -120,6 +130,9 @@ class Scenario:
     omega_max: Float[Array, ""]
     Q: Float[Array, "2 2"]
     R: Float[Array, "3 3"]
+    movers: Float[Array, "K 4"]
+    mover_covs: Float[Array, "K 4 4"]
+    mover_radii: Float[Array, " K"]
     beacons: Float[Array, "B 2"]
     sensing_gain: Float[Array, ""]
     noise_model: str = "additive"
@@ -351,6 +364,46 @@ def _unpadded(polygon: np.ndarray) -> np.ndarray:
     return polygon[:n]
 
 
+_MOVER_KEYS = ("position", "velocity", "velocity_std", "radius")
+
+
+def _movers(name: str, value) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(states (K, 4), covariances (K, 4, 4), radii (K,))`` of mover tables: the position
+    known, the velocity's std on the diagonal."""
+    if value is None:
+        value = ()
+    if not isinstance(value, list | tuple):
+        raise ValueError(f"{name} must be a list of tables, got {value!r}")
+    states, covs, radii = [], [], []
+    for i, table in enumerate(value):
+        where = f"{name}[{i}]"
+        if not isinstance(table, dict):
+            raise ValueError(f"{where} must be a table, got {table!r}")
+        unknown = set(table) - set(_MOVER_KEYS)
+        if unknown:
+            raise ValueError(
+                f"{where}: unknown key(s) {sorted(unknown)}; expected {list(_MOVER_KEYS)}"
+            )
+        for key in ("position", "velocity"):
+            if key not in table:
+                raise ValueError(f"{where} needs a {key} [x, y]")
+        std = _finite_array(f"{where}.velocity_std", table.get("velocity_std", (0.0, 0.0)), (2,))
+        if np.any(std < 0):
+            raise ValueError(f"{where}.velocity_std must be >= 0, got {std.tolist()}")
+        states.append(
+            np.concatenate(
+                [
+                    _finite_array(f"{where}.position", table["position"], (2,)),
+                    _finite_array(f"{where}.velocity", table["velocity"], (2,)),
+                ]
+            )
+        )
+        covs.append(np.diag(np.concatenate([np.zeros(2), std**2])))
+        radii.append(_nonnegative(f"{where}.radius", table.get("radius", 0.0)))
+    k = len(states)
+    return np.reshape(states, (k, 4)), np.reshape(covs, (k, 4, 4)), np.reshape(radii, (k,))
+
+
 def _dtype(dtype):
     """The floating dtype of a scenario's arrays (default: JAX's default float)."""
     if dtype is None:
@@ -400,6 +453,7 @@ def make_scenario(
     actuator_cov=None,
     sensor_std=None,
     sensor_cov=None,
+    movers=(),
     beacons=(),
     sensing_gain: float = 0.0,
     noise_model: str = "additive",
@@ -411,7 +465,9 @@ def make_scenario(
 
     Each covariance is given either as standard deviations (a diagonal covariance) or in
     full; exactly one of the two. ``segment_radius`` is one half-thickness for all walls or
-    one per wall; a polygon is a sequence of at least 3 vertices [x, y], not
+    one per wall; ``movers`` is a sequence of dicts with ``position``, ``velocity`` (both
+    required), ``velocity_std`` (default 0) and ``radius`` (default 0), as the TOML
+    ``[[movers]]`` tables; a polygon is a sequence of at least 3 vertices [x, y], not
     self-intersecting (closing it by repeating the first vertex is optional). ``dtype``
     defaults to float64 when x64 is enabled, else float32.
 
@@ -439,6 +495,7 @@ def make_scenario(
         actuator_cov=actuator_cov,
         sensor_std=sensor_std,
         sensor_cov=sensor_cov,
+        movers=movers,
         beacons=beacons,
         sensing_gain=sensing_gain,
         noise_model=noise_model,
@@ -467,6 +524,7 @@ _TOML_PATHS = {
     "sensor_std": "noise.sensor_std",
     "sensor_cov": "noise.sensor_cov",
     "noise_model": "noise.model",
+    "movers": "movers",
     "beacons": "sensing.beacons",
     "sensing_gain": "sensing.gain",
     "name": "name",
@@ -529,6 +587,13 @@ def _build(names: dict[str, str], given: dict, dtype) -> Scenario:
         omega_max=_positive(names["omega_max"], given["omega_max"]),
         Q=covariance("actuator", 2),
         R=covariance("sensor", 3),
+        **dict(
+            zip(
+                ("movers", "mover_covs", "mover_radii"),
+                _movers(names["movers"], given["movers"]),
+                strict=True,
+            )
+        ),
         beacons=beacons,
         sensing_gain=gain,
     )
@@ -560,6 +625,7 @@ def check_scenario(scenario: Scenario) -> None:
     m = jnp.shape(scenario.obstacles)[0] if jnp.ndim(scenario.obstacles) == 2 else None
     n = jnp.shape(scenario.segments)[0] if jnp.ndim(scenario.segments) == 2 else None
     polys = jnp.shape(scenario.polygons)
+    k = jnp.shape(scenario.movers)[0] if jnp.ndim(scenario.movers) == 2 else None
     polys = polys[:2] if len(polys) == 3 and (polys[1] >= 3 or polys[0] == 0) else (None, 3)
     shapes = {
         "start": (3,),
@@ -576,6 +642,9 @@ def check_scenario(scenario: Scenario) -> None:
         "omega_max": (),
         "Q": (2, 2),
         "R": (3, 3),
+        "movers": (k, 4),
+        "mover_covs": (k, 4, 4),
+        "mover_radii": (k,),
         "beacons": (jnp.shape(scenario.beacons)[0] if jnp.ndim(scenario.beacons) == 2 else None, 2),
         "sensing_gain": (),
     }
@@ -594,6 +663,10 @@ def check_scenario(scenario: Scenario) -> None:
     _nonnegative("scenario.vehicle_radius", scenario.vehicle_radius)
     _nonnegative("scenario.sensing_gain", scenario.sensing_gain)
     _finite_array("scenario.beacons", scenario.beacons, shapes["beacons"])
+    for field in ("movers", "mover_covs", "mover_radii"):
+        _finite_array(f"scenario.{field}", getattr(scenario, field), shapes[field])
+    if np.any(np.asarray(scenario.mover_radii) < 0):
+        raise ValueError("scenario.mover_radii must be >= 0")
     for field in ("obstacle_radii", "segment_radii"):
         if np.any(np.asarray(getattr(scenario, field)) < 0):
             raise ValueError(f"scenario.{field} must be >= 0")
@@ -647,7 +720,7 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
     """
     if not isinstance(doc, dict):
         raise ValueError(f"{source}: a scenario must be a table, got {type(doc).__name__}")
-    known = {"name", "description", *_SCHEMA}
+    known = {"name", "description", "movers", *_SCHEMA}
     unknown = set(doc) - known
     if unknown:
         raise ValueError(f"{source}: unknown key(s) {sorted(unknown)}; expected {sorted(known)}")
@@ -678,6 +751,7 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
             sensor_std=noise.get("sensor_std"),
             sensor_cov=noise.get("sensor_cov"),
             noise_model=noise.get("model", "additive"),
+            movers=doc.get("movers", ()),
             beacons=sensing.get("beacons", ()),
             sensing_gain=sensing.get("gain", 0.0),
             name=doc.get("name", source),
@@ -689,7 +763,8 @@ def from_dict(doc: dict, source: str = "scenario") -> Scenario:
 
 
 def to_dict(scenario: Scenario) -> dict:
-    """The TOML schema dict of ``scenario`` (full covariances, so nothing is lost)."""
+    """The TOML schema dict of ``scenario`` (full covariances, so nothing is lost; a
+    mover's estimate is written as its TOML table: its mean and velocity std)."""
 
     def lst(a):
         return np.asarray(a, dtype=np.float64).tolist()
@@ -718,6 +793,19 @@ def to_dict(scenario: Scenario) -> dict:
     if scenario.polygons.shape[0]:
         polys = np.asarray(scenario.polygons, np.float64)
         doc["obstacles"]["polygons"] = [_unpadded(p).tolist() for p in polys]
+    if scenario.movers.shape[0]:
+        states, covs = np.asarray(scenario.movers, np.float64), np.asarray(scenario.mover_covs)
+        doc["movers"] = [
+            {
+                "position": state[:2].tolist(),
+                "velocity": state[2:].tolist(),
+                "velocity_std": np.sqrt(np.diag(cov)[2:].astype(np.float64)).tolist(),
+                "radius": float(radius),
+            }
+            for state, cov, radius in zip(
+                states, covs, np.asarray(scenario.mover_radii), strict=True
+            )
+        ]
     if scenario.beacons.shape[0]:
         doc["sensing"] = {"beacons": lst(scenario.beacons), "gain": float(scenario.sensing_gain)}
     if scenario.bounds is not None:

@@ -73,6 +73,9 @@ def synthetic_episode(steps=3, t=6, offset=0.0):
         rewards=np.zeros(t),
         risks=np.zeros(t),
         metrics=metrics,
+        mover_positions=np.zeros((t + 1, 0, 2)),
+        mover_means=np.zeros((t + 1, 0, 2)),
+        mover_covs=np.zeros((t + 1, 0, 2, 2)),
     )
 
 

@@ -196,7 +196,8 @@ def collision_bound(
     _check_shapes(b, us, substeps)
     dtype = jnp.asarray(b.mean).dtype
     us = jnp.asarray(us, dtype)
-    if scenario.obstacles.shape[0] == 0 and not scenario.has_walls:
+    movers = scenario.movers.shape[0]
+    if scenario.obstacles.shape[0] == 0 and not scenario.has_walls and not movers:
         return jnp.zeros((), dtype)
     Q = jnp.asarray(scenario.Q, dtype)
     if beliefs is None:
@@ -231,5 +232,49 @@ def collision_bound(
         # the edges' half-planes cover the inside only for a mean outside the polygon
         inside = jnp.any(geometry.inside_polygons(x[:, 0], y[:, 0], polygons), axis=-1)
         pairs.append(jnp.where(inside[:, None], 1.0, edge_pairs))
-    pair = pairs[0] if len(pairs) == 1 else jnp.concatenate(pairs, axis=1)
-    return jnp.minimum(jnp.sum(counts[:, None] * pair), 1.0)
+    total = jnp.zeros((), dtype)
+    if pairs:
+        pair = pairs[0] if len(pairs) == 1 else jnp.concatenate(pairs, axis=1)
+        total = jnp.sum(counts[:, None] * pair)
+    if movers:  # every window counts: a mover moves while the vehicle is braked
+        n = us.shape[0]
+        total = total + jnp.sum(_mover_pairs(bs, reach, n, substeps, dt, scenario))
+        # and past the horizon, braked at its end for as long again: a plan must not end
+        # where a mover is about to be (no decision after it could then get away)
+        end = jax.tree.map(lambda a: jnp.broadcast_to(a[-1], (n * substeps, *a.shape[1:])), beliefs)
+        braked = jnp.zeros_like(reach)
+        after = n * jnp.asarray(dt, dtype)
+        total = total + jnp.sum(_mover_pairs(end, braked, n, substeps, dt, scenario, after))
+    return jnp.minimum(total, 1.0)
+
+
+def _mover_pairs(bs: Belief, reach, n: int, k: int, dt, scenario, after=0.0):
+    """The bound per (window, mover): the relative position's Gaussian (vehicle and mover
+    independent, covariances summed) against the summed radii, inflated by how far either
+    can move within the window (the mover: its speed plus three standard deviations); the
+    windows of the horizon, ``after`` seconds later. (NK, K)."""
+    dtype = bs.mean.dtype
+    dt = jnp.asarray(dt, dtype)
+    times = after + dt * (
+        jnp.arange(n, dtype=dtype)[:, None]
+        + ((2 * jnp.arange(k, dtype=dtype) + 1) / (2 * k))[None, :]
+    )
+    states = jnp.asarray(scenario.movers, dtype)
+    covs = jnp.asarray(scenario.mover_covs, dtype)
+    means, mcovs = jax.vmap(jax.vmap(belief_lib.predict_mover, (0, 0, None)), (None, None, 0))(
+        states, covs, times.reshape(-1)
+    )  # (NK, K, 4), (NK, K, 4, 4)
+    speed = jnp.linalg.norm(states[:, 2:], axis=-1) + _SPEED_SIGMAS * jnp.sqrt(
+        covs[:, 2, 2] + covs[:, 3, 3]
+    )
+    rho = (
+        jnp.asarray(scenario.mover_radii, dtype)[None, :]
+        + jnp.asarray(scenario.vehicle_radius, dtype)
+        + reach[:, None]
+        + (0.5 * dt / k) * speed[None, :]
+    )
+    cov = bs.cov[:, None, :2, :2] + mcovs[..., :2, :2]
+    parts = _inverse_parts(cov[..., 0, 0], 0.5 * (cov[..., 0, 1] + cov[..., 1, 0]), cov[..., 1, 1])
+    dx = means[..., 0] - bs.mean[:, 0:1]
+    dy = means[..., 1] - bs.mean[:, 1:2]
+    return _pair_bound(dx, dy, *parts, rho)
