@@ -38,7 +38,7 @@ def code_outputs(book, kind):
 @pytest.mark.parametrize(
     "name, text, figures",
     [
-        ("decision_paths", ["status:", "V(start) =", "outcome:"], 3),
+        ("decision_paths", ["status:", "V(start) =", "walls, 1 polygon", "outcome:"], 6),
         ("uncertainty_sweep", ["episodes in", "Wilson 95 %"], 2),
     ],
 )

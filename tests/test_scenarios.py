@@ -59,7 +59,7 @@ def test_toml_round_trip_is_exact(tmp_path):
 def test_scenario_is_a_pytree_with_static_name():
     s = build(name="pytree")
     leaves, treedef = jax.tree.flatten(s)
-    assert len(leaves) == 16  # the 16 array fields; name, bounds, noise_model static
+    assert len(leaves) == 19  # the 19 array fields; name, bounds, noise_model static
     assert jax.tree.unflatten(treedef, leaves).name == "pytree"
     moved = jax.jit(lambda sc: sc.start + 1.0)(s)
     np.testing.assert_allclose(moved, [1.0, 1.0, 1.0])
