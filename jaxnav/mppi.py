@@ -10,7 +10,8 @@ by ``exp(−(J − min J) / λ)``; the next decision starts from it shifted by o
 goal area (the closed loop checks there; nothing counts after it), else ``horizon_time +
 V(end)`` with ``V`` the cost-to-go table (:func:`jaxnav.costtogo.lookup`); plus
 ``collision_cost`` if the vehicle disk leaves free space (the table's clearance, bilinear,
-at every control period's end), ``margin_weight ∫ (1 − clearance / safety_margin)⁺ dt``, and
+and the movers where their estimated mean will be, at every control period's end),
+``margin_weight ∫ (1 − clearance / safety_margin)⁺ dt``, and
 ``smooth_weight Σ (Δv / v_max)² + (Δω / ω_max)²``. :func:`decide` reports a
 :class:`jaxnav.planner.Decision` (the EKF prediction, reward and collision bound of the
 first ``horizon`` steps), so :func:`jaxnav.simulate` runs it under its own semantics.
@@ -227,6 +228,19 @@ def _clearance(table: ctg.CostToGo, xy: Float[Array, "K 2"]) -> Float[Array, " K
     )
 
 
+def _mover_clearance(poses: Float[Array, "K 3"], period, scenario: Scenario) -> Float[Array, " K"]:
+    """The vehicle disk's clearance to the movers at each period's end, the movers where
+    the estimate's mean puts them then (constant velocity); ``finfo.max`` without movers."""
+    dtype = poses.dtype
+    if scenario.movers.shape[0] == 0:
+        return jnp.full(poses.shape[:1], jnp.finfo(dtype).max, dtype)
+    t = period * jnp.arange(1, poses.shape[0] + 1, dtype=dtype)
+    movers = scenario.movers.astype(dtype)
+    at = movers[None, :, :2] + t[:, None, None] * movers[None, :, 2:]
+    gap = jnp.linalg.norm(poses[:, None, :2] - at, axis=-1) - scenario.mover_radii[None, :]
+    return jnp.min(gap, axis=1) - scenario.vehicle_radius
+
+
 def _cost(
     us: Float[Array, "K 2"],
     x0: Float[Array, 3],
@@ -244,7 +258,9 @@ def _cost(
     done = jnp.any(in_goal)
     steps = jnp.argmax(in_goal) + 1  # steps to the first end in the goal area
     active = jnp.arange(k) < jnp.where(done, steps * per, k)  # periods that count
-    clearance = _clearance(table, poses[:, :2])
+    clearance = jnp.minimum(
+        _clearance(table, poses[:, :2]), _mover_clearance(poses, period, scenario)
+    )
     collided = jnp.any(active & (clearance < 0))
     # times the reciprocal: the bits XLA gave when the margin was a folded constant
     band = jnp.clip(1 - clearance * (1 / config.safety_margin), 0, 1)

@@ -259,3 +259,18 @@ def test_plots_draw_the_movers_and_their_predicted_ellipses(tmp_path):
     gif = tmp_path / "crossing.gif"
     plotting.animate_episode(gif, s, episode)
     assert gif.stat().st_size > 1000
+
+
+def test_mppi_costs_the_movers_where_their_mean_will_be():
+    from jaxnav import mppi
+
+    s = crossing_world(position=[2.0, -2.0], velocity=[0.0, 1.0])
+    poses = jnp.stack([jnp.linspace(0.5, 4.0, 8), jnp.zeros(8), jnp.zeros(8)], axis=-1)
+    got = np.asarray(mppi._mover_clearance(poses, 0.5, s))
+    t = 0.5 * np.arange(1, 9)
+    mover = np.stack([np.full(8, 2.0), -2.0 + t], -1)
+    want = np.hypot(*(np.asarray(poses[:, :2]) - mover).T) - 0.3 - 0.1
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert got.min() < 0  # this straight run meets the mover at t = 2 s
+    none = scenarios.load("paper-fig4a")
+    assert np.all(np.asarray(mppi._mover_clearance(poses, 0.5, none)) == np.finfo(np.float64).max)
