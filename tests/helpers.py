@@ -43,6 +43,26 @@ FINITE_DIFF = dict(rtol=1e-6, atol=1e-8)
 EULER_TO_ARC = dict(rtol=0.0, atol=5e-7)
 
 
+def flood_reaches(free, start, goal) -> bool:
+    """Whether cell ``goal`` of the boolean grid ``free`` is reached from cell ``start`` by a
+    4-connected flood fill through free cells (False if either is not free)."""
+    if not (free[start] and free[goal]):
+        return False
+    reach = np.zeros_like(free)
+    reach[start] = True
+    while not reach[goal]:
+        grown = reach.copy()
+        grown[1:] |= reach[:-1]
+        grown[:-1] |= reach[1:]
+        grown[:, 1:] |= reach[:, :-1]
+        grown[:, :-1] |= reach[:, 1:]
+        grown &= free
+        if np.array_equal(grown, reach):
+            return False
+        reach = grown
+    return True
+
+
 def uniform_world(obstacles, start=(0.0, 0.0, 0.0), goal=(4.0, 0.0, 0.0), sigma=0.1, **kw):
     """A scenario whose initial, actuator and sensor std all equal ``sigma``."""
     from jaxnav import scenarios

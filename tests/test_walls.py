@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 import pytest
+from helpers import flood_reaches
 from matplotlib.path import Path as MplPath
 
 matplotlib.use("Agg")
@@ -354,18 +355,6 @@ def test_room_start_and_goal_are_clear_and_a_way_goes_through_the_doorway():
             tuple(np.argmin(np.abs(g - v)) for g, v in zip((xs, ys), p, strict=True))
             for p in start_goal
         ]
-        reach = np.zeros_like(free)
-        reach[at[0]] = free[at[0]]
-        while not reach[at[1]]:
-            grown = reach.copy()
-            grown[1:] |= reach[:-1]
-            grown[:-1] |= reach[1:]
-            grown[:, 1:] |= reach[:, :-1]
-            grown[:, :-1] |= reach[:, 1:]
-            grown &= free
-            if np.array_equal(grown, reach):
-                return False
-            reach = grown
-        return True
+        return flood_reaches(free, *at)
 
     assert reachable(0.3) and not reachable(0.7)

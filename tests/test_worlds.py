@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import flood_reaches
 
 from jaxnav import scenarios
 
@@ -45,22 +46,7 @@ def _reachable(s, inflate, cell=0.05):
     def cell_of(pose):
         return np.argmin(np.abs(xs - float(pose[0]))), np.argmin(np.abs(ys - float(pose[1])))
 
-    start, goal = cell_of(s.start), cell_of(s.goal)
-    if not (free[start] and free[goal]):
-        return False
-    reach = np.zeros_like(free)
-    reach[start] = True
-    while not reach[goal]:
-        grown = reach.copy()
-        grown[1:] |= reach[:-1]
-        grown[:-1] |= reach[1:]
-        grown[:, 1:] |= reach[:, :-1]
-        grown[:, :-1] |= reach[:, 1:]
-        grown &= free
-        if np.array_equal(grown, reach):
-            return False
-        reach = grown
-    return True
+    return flood_reaches(free, cell_of(s.start), cell_of(s.goal))
 
 
 def _walls(obs, radii, vehicle_radius):
