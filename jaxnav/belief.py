@@ -462,11 +462,25 @@ def predict_mover(
     >>> m.tolist(), round(float(P[0, 0]), 4)
     ([2.0, 0.0, 1.0, 0.0], 0.04)
     """
-    mean, cov = jnp.asarray(mean), jnp.asarray(cov)
+    mean, cov = _mover_arrays(mean, cov)
+    if jnp.ndim(t) != 0:
+        raise ValueError(f"t: expected a scalar time (vmap for more), got shape {jnp.shape(t)}")
     t = jnp.asarray(t, mean.dtype)
     eye = jnp.eye(2, dtype=mean.dtype)
     F = jnp.block([[eye, t * eye], [jnp.zeros_like(eye), eye]])
     return F @ mean, _symmetric(F @ cov @ F.T)
+
+
+def _mover_arrays(mean, cov):
+    """A mover's state (4,) and covariance (4, 4) as arrays of one float dtype, else ValueError."""
+    mean, cov = jnp.asarray(mean), jnp.asarray(cov)
+    if mean.shape != (4,) or cov.shape != (4, 4):
+        raise ValueError(
+            f"mean, cov: expected a mover's (x, y, vx, vy) (4,) and (4, 4) (vmap for more), "
+            f"got {mean.shape}, {cov.shape}"
+        )
+    dtype = jnp.result_type(mean, cov, float)
+    return mean.astype(dtype), cov.astype(dtype)
 
 
 def update_mover(
@@ -477,7 +491,9 @@ def update_mover(
 ) -> tuple[Array, Array]:
     """Kalman update of a mover's state by a measurement ``z = (x, y) + v``, ``v ~ N(0, R)``
     (Joseph form, symmetrised)."""
-    mean, cov = jnp.asarray(mean), jnp.asarray(cov)
+    mean, cov = _mover_arrays(mean, cov)
+    if jnp.shape(z) != (2,) or jnp.shape(R) != (2, 2):
+        raise ValueError(f"z, R: expected shapes (2,), (2, 2), got {jnp.shape(z)}, {jnp.shape(R)}")
     H = jnp.eye(2, 4, dtype=mean.dtype)
     S = _symmetric(H @ cov @ H.T + R)
     K = cho_solve(cho_factor(S, lower=True), H @ cov).T

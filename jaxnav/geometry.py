@@ -11,6 +11,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
+from jaxnav.scenarios import Scenario
+
 __all__ = ["clearance", "inside_polygons", "polygon_edges", "segment_offsets"]
 
 
@@ -43,6 +45,10 @@ def segment_offsets(px, py, segments: Float[Array, "... 4"], metric=(1.0, 0.0, 1
     (0.0, -1.0)
     """
     segments = jnp.asarray(segments)
+    if segments.ndim < 1 or segments.shape[-1] != 4:
+        raise ValueError(f"segments: expected (..., 4) = (x0, y0, x1, y1), got {segments.shape}")
+    if len(metric) != 3:
+        raise ValueError(f"metric: expected (a11, a12, a22), got {len(metric)} entries")
     ends = [segments[..., i] for i in range(4)]
     px, py, a11, a12, a22, x0, y0, x1, y1 = _lifted(px, py, *metric, *ends)
     ex, ey = x1 - x0, y1 - y0
@@ -55,6 +61,9 @@ def segment_offsets(px, py, segments: Float[Array, "... 4"], metric=(1.0, 0.0, 1
 
 def polygon_edges(polygons: Float[Array, "P V 2"]) -> Float[Array, "P V 4"]:
     """The edges ``(x0, y0, x1, y1)`` of each polygon: vertex i to vertex i + 1 (cyclic)."""
+    polygons = jnp.asarray(polygons)
+    if polygons.ndim != 3 or polygons.shape[1] < 3 or polygons.shape[2] != 2:
+        raise ValueError(f"polygons: expected (P, V, 2) with V >= 3, got {polygons.shape}")
     return jnp.concatenate([polygons, jnp.roll(polygons, -1, axis=-2)], axis=-1)
 
 
@@ -87,7 +96,11 @@ def clearance(xy: Float[Array, "... 2"], scenario) -> Float[Array, ...]:
     >>> round(float(clearance(jnp.array([0.0, 0.0]), s)), 6)
     1.7
     """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
     xy = jnp.asarray(xy)
+    if xy.ndim < 1 or xy.shape[-1] != 2:
+        raise ValueError(f"xy: expected positions (..., 2), got shape {xy.shape}")
     dtype = jnp.result_type(xy, float)
     flat = xy.reshape(-1, 2).astype(dtype)
     x, y = flat[:, 0:1], flat[:, 1:2]  # (K, 1) against (1, obstacles)

@@ -152,6 +152,8 @@ class Scenario:
     def sensor_scale(self, xy: Float[Array, 2]) -> Float[Array, ""]:
         """The factor of the sensor's std at position ``xy`` (jit-safe): ``1 + sensing_gain
         · distance to the nearest beacon``; 1 without beacons."""
+        if jnp.shape(xy) != (2,):
+            raise ValueError(f"xy: expected a position (2,) (vmap for more), got {jnp.shape(xy)}")
         if self.beacons.shape[0] == 0:
             return jnp.ones((), self.R.dtype)
         xy = jnp.asarray(xy, self.R.dtype)
@@ -166,9 +168,9 @@ class Scenario:
         >>> bool(jnp.allclose(s.sensor_cov(s.start[:2]), (1 + s.sensing_gain * d) ** 2 * s.R))
         True
         """
+        scale = self.sensor_scale(xy)  # checks xy
         if self.beacons.shape[0] == 0:
             return self.R
-        scale = self.sensor_scale(xy)
         return (scale * scale) * self.R
 
     @property

@@ -274,3 +274,15 @@ def test_mppi_costs_the_movers_where_their_mean_will_be():
     assert got.min() < 0  # this straight run meets the mover at t = 2 s
     none = scenarios.load("paper-fig4a")
     assert np.all(np.asarray(mppi._mover_clearance(poses, 0.5, none)) == np.finfo(np.float64).max)
+
+
+def test_mover_functions_refuse_bad_shapes():
+    m, P = jnp.zeros(4), jnp.eye(4)
+    with pytest.raises(
+        ValueError, match=r"expected a mover's \(x, y, vx, vy\) \(4,\) and \(4, 4\)"
+    ):
+        belief.predict_mover(jnp.zeros(3), P, 1.0)
+    with pytest.raises(ValueError, match="t: expected a scalar time"):
+        belief.predict_mover(m, P, jnp.ones(2))
+    with pytest.raises(ValueError, match=r"z, R: expected shapes \(2,\), \(2, 2\)"):
+        belief.update_mover(m, P, jnp.zeros(3), jnp.eye(2))

@@ -193,3 +193,9 @@ def test_plot_map_marks_the_beacons():
     (line,) = [ln for ln in ax.lines if ln.get_label() == "beacons"]
     np.testing.assert_array_equal(np.stack(line.get_data(), 1), np.asarray(s.beacons))
     plt.close(fig)
+
+
+def test_the_sensor_model_refuses_a_position_of_the_wrong_shape():
+    for s in (beacon_world(), scenarios.load("paper-fig4a")):
+        with pytest.raises(ValueError, match=r"xy: expected a position \(2,\)"):
+            s.sensor_cov(jnp.zeros(3))

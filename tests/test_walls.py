@@ -358,3 +358,17 @@ def test_room_start_and_goal_are_clear_and_a_way_goes_through_the_doorway():
         return flood_reaches(free, *at)
 
     assert reachable(0.3) and not reachable(0.7)
+
+
+def test_the_geometry_refuses_bad_shapes():
+    s = world(segments=[[1.0, -1.0, 1.0, 1.0]])
+    with pytest.raises(ValueError, match=r"segments: expected \(\.\.\., 4\)"):
+        geometry.segment_offsets(0.0, 0.0, jnp.zeros(3))
+    with pytest.raises(ValueError, match=r"metric: expected \(a11, a12, a22\)"):
+        geometry.segment_offsets(0.0, 0.0, jnp.zeros(4), (1.0, 1.0))
+    with pytest.raises(ValueError, match=r"polygons: expected \(P, V, 2\) with V >= 3"):
+        geometry.inside_polygons(0.0, 0.0, jnp.zeros((1, 2, 2)))
+    with pytest.raises(ValueError, match=r"xy: expected positions \(\.\.\., 2\)"):
+        geometry.clearance(jnp.zeros(3), s)
+    with pytest.raises(ValueError, match="scenario: expected a Scenario"):
+        geometry.clearance(jnp.zeros(2), {"segments": []})
