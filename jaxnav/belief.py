@@ -313,12 +313,17 @@ def predict_within(
     Q: Float[ArrayLike, "2 2"],
     model: str = "arc",
     noise: str = "additive",
-) -> Belief:
+    jacobians: bool = False,
+) -> Belief | tuple[Belief, Array, Array]:
     """The predicted beliefs at fractions ``levels`` of one step (K,), batched.
 
     Equal to :func:`predict` of ``jaxnav.dynamics.truncate(pieces, s)`` for each ``s`` in
     ``levels`` (drive up to ``s · dt``, then brake), computed with one sin/cos per level:
     the pieces before ``s`` are chained once for all levels.
+
+    ``jacobians=True`` (static) also returns each level's ``F`` (K, 3, 3) and ``G``
+    (K, 3, 2): the pose error there is ``F e + G w`` for the start's error ``e`` and the
+    step's velocity error ``w``, so two levels' joint covariance is ``F_i P F_jᵀ + G_i Q G_jᵀ``.
 
     >>> import jax.numpy as jnp, numpy as np
     >>> b = Belief(jnp.zeros(3), 0.01 * jnp.eye(3))
@@ -340,7 +345,13 @@ def predict_within(
     n00, n01, n02, n11, n12, n22 = _cov_step(P, t, _q_entries(jnp.asarray(Q, dtype)))
     cov = jnp.stack([n00, n01, n02, n01, n11, n12, n02, n12, n22], axis=-1)
     means = mean[None, :] + jnp.stack([t.DX, t.DY, t.turn], axis=-1)
-    return Belief(means, cov.reshape(-1, 3, 3))
+    within = Belief(means, cov.reshape(-1, 3, 3))
+    if not jacobians:
+        return within
+    one, zero = jnp.ones_like(t.DX), jnp.zeros_like(t.DX)
+    F = jnp.stack([one, zero, -t.DY, zero, one, t.DX, zero, zero, one], axis=-1)
+    G = jnp.stack([t.g00, t.g01, t.g10, t.g11, zero, t.g21], axis=-1)
+    return within, F.reshape(-1, 3, 3), G.reshape(-1, 3, 2)
 
 
 def _cov_entries(P: Array) -> tuple[Array, ...]:
@@ -652,9 +663,9 @@ def _rollout(b: Belief, us, dt, Q, model: str, noise: str, Rs: tuple):
     q = _q_entries(jnp.asarray(Q, dtype))
     dt = jnp.asarray(dt, dtype)
     Rs = tuple(R if R is None or callable(R) else jnp.asarray(R, dtype) for R in Rs)
-    for R in Rs:
+    for R in (R for R in Rs if R is not None):
         shape = jax.eval_shape(R, mean[:2]).shape if callable(R) else jnp.shape(R)
-        if R is not None and shape != (3, 3):
+        if shape != (3, 3):
             raise ValueError(f"R: expected shape (3, 3), got {shape}")
     # Performance on XLA:CPU (where each output of a loop fusion recomputes everything it
     # uses, and a while loop's body runs on one thread): all trigonometry depends on the

@@ -484,18 +484,12 @@ def ratio_summary(bounds, ref):
     return text, within.mean()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured (risk.SUBSTEPS = 4, N_MC = 5000, seed 20240611), true system, 49 "
-    "cases with MC >= 0.002: only 78 % (additive and proportional) have bound <= "
-    "10·MC + 0.01; bound/MC median 4.4, 90th percentile 24.1 / 22.1, max 68.5 / 57.7 "
-    "(additive / proportional); the 14 cases with MC in [0.002, 0.1): median 19.7 / 19.4, "
-    "21 % within (the 35 with MC >= 0.1 pass only because the bound is clipped to 1)",
-)
 @pytest.mark.parametrize("noise", ["additive", "proportional"])
 def test_bound_is_within_ten_times_monte_carlo(noise):
     """On realistic cases the bound is not vacuous: for ≥ 80 % of those with MC ≥ 0.002 it
-    is ≤ 10·MC + 0.01 (the ratios are printed with ``-s``)."""
+    is ≤ 10·MC + 0.01 (the ratios are printed with ``-s``; measured at the default
+    risk.SUBSTEPS = 4: 82 % for both noise models, 78 % before the union over windows
+    counted entries instead of every window)."""
     bounds, mc, lin = measured(noise)
     text, within = ratio_summary(bounds, mc)
     print(f"\n[{noise}] true system, {text}")
@@ -523,6 +517,103 @@ def test_bound_covers_the_nonlinear_heading_tail():
     mc = mc_collision(b, us, s, n=20000, seed=5)
     assert mc > 5e-4  # the reference does see the tail
     assert bound >= mc - band(mc, 20000)
+
+
+def bivariate_entry(t, t_prev, r):
+    """``P(g ≥ t, g' < t')`` for standard normals of correlation r, by quadrature of
+    ``∫_{y < t'} φ(y) Φ̄((t − r y)/√(1 − r²)) dy`` (SciPy's adaptive quad, its own error
+    estimate ≤ 1e-13)."""
+    from scipy import integrate, stats
+
+    s = np.sqrt(1 - r * r)
+    value, err = integrate.quad(
+        lambda y: stats.norm.pdf(y) * stats.norm.sf((t - r * y) / s),
+        -np.inf,
+        t_prev,
+        epsabs=1e-15,
+        epsrel=1e-10,
+        limit=200,
+    )
+    assert err <= 1e-13 + 1e-9 * value
+    return value
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_entry_bound_dominates_the_bivariate_normal(dtype):
+    """The closed-form bound on entering a window's half-plane without having been in the
+    previous one is ≥ the exact probability (quadrature) for correlations from 0.3 to
+    1 − 1e-6, and near it where windows are alike: within 1.1× once r ≥ 0.99 and the
+    thresholds are 1 to 4 apart by at most 0.2; ``Φ̄(t)`` (Boole's) where it does not apply."""
+    rng = np.random.default_rng(4)
+    t_prev = rng.uniform(0.05, 5.0, 300)
+    t = t_prev + rng.normal(0, 0.3, 300)
+    r = 1 - 10.0 ** rng.uniform(-6, np.log10(0.7), 300)
+    got = np.asarray(
+        jax.jit(risk._entry_bound)(*(jnp.asarray(a, dtype) for a in (t, t_prev, r))), float
+    )
+    exact = np.array([bivariate_entry(*a) for a in zip(t, t_prev, r, strict=True)])
+    slack = 1e-12 if dtype == np.float64 else 1e-6 * np.maximum(exact, 1e-30) + 1e-12
+    assert np.all(got >= exact - slack), np.flatnonzero(got < exact - slack)
+    assert np.all(got <= stats_sf(t) * (1 + 1e-5) + 1e-30)
+    alike = (r >= 0.99) & (t_prev >= 1) & (t_prev <= 4) & (np.abs(t - t_prev) <= 0.2)
+    alike &= exact >= 1e-12  # (far smaller ones differ in relative terms, not in any sum)
+    assert alike.sum() >= 20
+    assert np.all(got[alike] <= 1.1 * exact[alike]), np.max(got[alike] / exact[alike])
+    # t' ≤ 0 (the previous half-plane held the mean) and r ≤ 0: Boole's term
+    boole = np.asarray(
+        risk._entry_bound(jnp.array([1.0, 1.0]), jnp.array([-0.5, 1.0]), jnp.array([0.9, -0.2]))
+    )
+    np.testing.assert_allclose(boole, stats_sf(np.array([1.0, 1.0])), rtol=1e-6)
+
+
+def stats_sf(t):
+    from scipy import stats
+
+    return stats.norm.sf(t)
+
+
+def test_entries_count_a_repeated_pass_once_and_independent_ones_each():
+    """The union over windows: twelve windows with the same half-plane and a correlation of
+    1 count it once; uncorrelated windows (r = 0) count each (Boole); a window after an
+    uncounted (braked) one counts in full."""
+    n, t0 = 12, 2.0
+    t = jnp.full((n, 1), t0)
+    inside = jnp.zeros((n, 1), bool)
+    u = (jnp.ones((n, 1)), jnp.zeros((n, 1)))
+    same = jnp.broadcast_to(jnp.eye(2), (n, 2, 2))  # Cov(p_i, p_{i-1}) = I: r = 1
+    counts = jnp.ones(n)
+    once = float(risk._entries(t, inside, u, counts, same)[0])
+    p = float(stats_sf(t0))
+    assert p <= once <= 1.01 * p
+    each = float(risk._entries(t, inside, u, counts, jnp.zeros((n, 2, 2)))[0])
+    np.testing.assert_allclose(each, n * p, rtol=1e-6)
+    gap = counts.at[5].set(0.0)  # window 5 braked: window 6 starts a new run
+    twice = float(risk._entries(t, inside, u, gap, same)[0])
+    assert 2 * p <= twice <= 2.02 * p
+
+
+def test_window_cross_covariances_match_the_linearised_motion():
+    """``Cov(p_i, p_{i−1})`` of consecutive window midpoints, within a step and across a
+    step's end, equals that of the reference's linearisation (central differences of the
+    true motion in the start error and each step's velocity error)."""
+    k = risk.SUBSTEPS
+    for b, s, us in cases()[:4]:
+        u = np.asarray(us[0], float)
+        ends = jaxnav.belief.rollout(b, jnp.asarray(u), DT, s.Q, "arc", s.noise_model)
+        starts = jax.tree.map(lambda a, e: jnp.concatenate([a[None], e[:-1]]), b, ends)
+        _, _, cross = risk._windows(jnp.asarray(u), starts, DT, s.Q, "arc", s.noise_model, k)
+        blocks = list(position_jacobians(np.asarray(b.mean, float), u, s.noise_model, 2 * k))
+        jac = np.concatenate(
+            [np.stack([jx[:, 0::2], jy[:, 0::2]]).transpose(2, 0, 1) for _, _, jx, jy in blocks[1:]]
+        )  # (N K, 2, D): the midpoints' Jacobians
+        dim = jac.shape[-1]
+        z_cov = np.zeros((dim, dim))
+        z_cov[:3, :3] = np.asarray(b.cov)
+        for j in range(u.shape[0]):
+            z_cov[3 + 2 * j : 5 + 2 * j, 3 + 2 * j : 5 + 2 * j] = np.asarray(s.Q)
+        want = jac[1:] @ z_cov @ jac[:-1].transpose(0, 2, 1)
+        np.testing.assert_allclose(np.asarray(cross)[1:], want, rtol=0, atol=1e-7)
+        assert np.all(np.asarray(cross)[0] == 0)
 
 
 # ---------------------------------------------------------------------------------------

@@ -3,8 +3,9 @@ r"""Collision probability of a candidate over its whole swept path: an upper bou
 :func:`collision_bound` bounds the probability that the vehicle disk touches an obstacle
 (a disk, a wall or a polygon) at any time of the horizon: the predicted belief at window
 midpoints inside each step, a Gaussian-against-obstacle bound per window and obstacle (the
-smaller of a half-plane and a density bound), and a union bound. Written for ONE
-candidate; jit- and vmap-safe, never NaN.
+smaller of a half-plane and a density bound), and a union over windows that counts a near
+pass once per entry into it rather than once per window (consecutive windows' joint
+Gaussian). Written for ONE candidate; jit- and vmap-safe, never NaN.
 
 The method, with its derivation: ``docs/risk.md``.
 """
@@ -15,6 +16,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+from jax.scipy.special import log_ndtr, ndtr
 from jaxtyping import Array, Float
 
 from jaxnav import belief as belief_lib
@@ -62,6 +64,19 @@ def _inverse_parts(sxx, sxy, syy):
     return syy, sxy, sxx, jnp.sqrt(det), det
 
 
+def _half_planes(dx, dy, ayy, axy, axx, sqrt_det, rho):
+    """``(t, inside, (ux, uy))`` of the half-plane normal to ``S⁻¹d`` through the disk's near
+    side (module doc, 2): ``g = uᵀ(p − mean)`` is a standard normal and the disk lies in
+    ``g ≥ t``; ``inside`` where the mean's own half-plane reaches the disk (t ≤ 0)."""
+    tiny = jnp.finfo(jnp.result_type(dx, float)).tiny
+    ax = ayy * dx - axy * dy
+    ay = axx * dy - axy * dx
+    m2 = jnp.maximum(dx * ax + dy * ay, 0.0)  # det · (Mahalanobis distance)²
+    num = m2 - rho * jnp.sqrt(ax * ax + ay * ay)
+    den = jnp.where(sqrt_det * jnp.sqrt(m2) > tiny, sqrt_det * jnp.sqrt(m2), tiny)
+    return num / den, num <= 0, (ax / den, ay / den)
+
+
 def _pair_bound(dx, dy, ayy, axy, axx, sqrt_det, det, rho, length=None, density=True):
     """The bound of :func:`disk_bound` from offsets and the adjugate of S (broadcasting).
 
@@ -73,15 +88,9 @@ def _pair_bound(dx, dy, ayy, axy, axx, sqrt_det, det, rho, length=None, density=
     ``πρ² + 2ρ·length`` enters the density bound. ``density=False`` keeps the half-plane
     bound alone (polygon edges, whose union must cover the polygon's inside).
     """
-    dtype = jnp.result_type(dx, float)
-    tiny = jnp.finfo(dtype).tiny
-    ax = ayy * dx - axy * dy
-    ay = axx * dy - axy * dx
-    m2 = jnp.maximum(dx * ax + dy * ay, 0.0)  # det · (Mahalanobis distance)²
-    num = m2 - rho * jnp.sqrt(ax * ax + ay * ay)
-    den = sqrt_det * jnp.sqrt(m2)
-    inside = num <= 0  # the mean's half-plane reaches the disk: no exponential decay
-    t = jnp.where(inside, 0.0, num / jnp.where(den > tiny, den, tiny))
+    tiny = jnp.finfo(jnp.result_type(dx, float)).tiny
+    t, inside, _ = _half_planes(dx, dy, ayy, axy, axx, sqrt_det, rho)
+    t = jnp.where(inside, 0.0, t)
     half_plane = jnp.where(inside, 1.0, jnp.minimum(0.5, 1.0 / (jnp.sqrt(2 * math.pi) * t)))
     if density:
         area = rho * rho if length is None else rho * (rho + (2 / math.pi) * length)
@@ -90,6 +99,52 @@ def _pair_bound(dx, dy, ayy, axy, axx, sqrt_det, det, rho, length=None, density=
         )
     # a point mass (det = 0) outside the disk has t = +inf: exp gives exactly 0
     return jnp.exp(-0.5 * t * t) * jnp.minimum(half_plane, 1.0)
+
+
+def _entry_bound(t, t_prev, r):
+    """Upper bound on ``P(g ≥ t, g' < t_prev)`` for standard normals ``g, g'`` of
+    correlation ``r`` (broadcasting): the chance that a window's half-plane is entered
+    though the window before's was not (module doc, 3).
+
+    With ``g = r g' + s e`` (``s = √(1 − r²)``, ``e`` independent) the probability is
+    ``∫_{y < t'} φ(y) Φ̄((t − r y)/s) dy``; bounding ``φ(t' − a) ≤ φ(t') e^{t' a}`` (for
+    ``t' > 0``) integrates in closed form to ``φ(t')/t' · (e^{λ²/2 − λc} Φ̄(c − λ) − Φ̄(c))``
+    with ``λ = t' s / r`` and ``c = (t − r t')/s``. Where ``t' ≤ 0`` or ``r ≤ 0`` it is
+    ``Φ̄(t)`` (Boole's). ``s`` is floored at a few √eps, which only lowers ``r`` (the
+    probability falls with r): it covers the rounding of ``r`` near 1.
+    """
+    dtype = jnp.result_type(t, float)
+    eps = jnp.finfo(dtype).eps
+    alone = ndtr(-t)
+    ok = jnp.isfinite(t) & jnp.isfinite(t_prev) & (t_prev > 0) & (r > 0)
+    tp = jnp.where(ok, t_prev, 1.0)
+    tt = jnp.where(ok, t, 1.0)
+    rr = jnp.where(ok, jnp.minimum(r, 1.0), 0.5)
+    s = jnp.maximum(jnp.sqrt((1 - rr) * (1 + rr)), 4 * jnp.sqrt(eps))
+    rr = jnp.sqrt((1 - s) * (1 + s))  # the correlation that the floored s stands for
+    lam = tp * s / rr
+    c = (tt - rr * tp) / s
+    log_phi = -0.5 * tp * tp - 0.5 * math.log(2 * math.pi)
+    shifted = jnp.exp(log_phi + lam * (0.5 * lam - c) + log_ndtr(lam - c))
+    entry = (shifted * (1 + 8 * eps) - jnp.exp(log_phi + log_ndtr(-c))) / tp
+    return jnp.where(ok, jnp.clip(entry, 0.0, alone), alone)
+
+
+def _entries(t, inside, u, counts, cross):
+    """Per obstacle (M,), ``Σ_i P(window i's half-plane entered, not window i−1's)`` over the
+    counted windows: ``t`` (N K, M) thresholds, ``inside`` (N K, M), ``u`` the directions
+    ``((N K, M), (N K, M))``, ``counts`` (N K,) and ``cross`` (N K, 2, 2)."""
+    t = jnp.where(inside, -jnp.inf, t)
+    ux, uy = u
+    # r_i = u_iᵀ Cov(p_i, p_{i−1}) u_{i−1}
+    c = cross[1:]
+    r = ux[1:] * (c[:, 0, 0, None] * ux[:-1] + c[:, 0, 1, None] * uy[:-1]) + uy[1:] * (
+        c[:, 1, 0, None] * ux[:-1] + c[:, 1, 1, None] * uy[:-1]
+    )
+    follows = (counts[1:] > 0) & (counts[:-1] > 0)
+    later = jnp.where(follows[:, None], _entry_bound(t[1:], t[:-1], r), ndtr(-t[1:]))
+    terms = jnp.concatenate([ndtr(-t[:1]), later]) * counts[:, None]
+    return jnp.sum(terms, axis=0)
 
 
 def window_beliefs(
@@ -115,12 +170,25 @@ def window_beliefs(
         piece's speed bounded by its commanded |v| plus three standard deviations of its
         speed error (a braked piece: 0), so 0 for a window braked throughout.
     """
+    return _windows(us, starts, dt, Q, model, noise, substeps)[:2]
+
+
+def _windows(us, starts: Belief, dt, Q, model: str, noise: str, substeps: int):
+    """:func:`window_beliefs` and ``cross`` (N K, 2, 2): ``Cov(p_i, p_{i−1})`` of the
+    positions at consecutive midpoints (0 for the first), from the linearised motion.
+
+    In a step, the pose error at fraction s is ``A(s) z`` with ``z`` the start's error and
+    the step's velocity error (covariance ``blockdiag(P, Q)``), so two midpoints of one step
+    have ``A_i Σ A_jᵀ``; across a step's end the first midpoint's ``F`` carries the step
+    end's cross-covariance with the last midpoint before it.
+    """
     k = substeps
     dtype = us.dtype
     dt = jnp.asarray(dt, dtype)
+    Q = jnp.asarray(Q, dtype)
     edges = jnp.arange(2 * k + 1, dtype=dtype) / (2 * k)  # window ends and midpoints
     mids = edges[1::2]
-    sd_v = jnp.sqrt(jnp.asarray(Q, dtype)[0, 0])
+    sd_v = jnp.sqrt(Q[0, 0])
 
     def one_step(start: Belief, pieces):
         fracs = pieces[:, 2]
@@ -134,12 +202,24 @@ def window_beliefs(
         )
         halves = (inside @ speed).reshape(k, 2)
         reach = dt * jnp.max(halves, axis=1)
-        within = belief_lib.predict_within(start, pieces, mids, dt, Q, model, noise)
-        return within, reach
+        at = jnp.append(mids, jnp.ones((), dtype))  # the midpoints, then the step's end
+        within, F, G = belief_lib.predict_within(
+            start, pieces, at, dt, Q, model, noise, jacobians=True
+        )
+        A = jnp.concatenate([F, G], axis=-1)  # (K + 1, 3, 5)
+        sigma = jnp.zeros((5, 5), dtype).at[:3, :3].set(start.cov).at[3:, 3:].set(Q)
+        AS = A @ sigma
+        inner = AS[1:k] @ jnp.swapaxes(A[: k - 1], -1, -2)  # Cov(x_j, x_{j−1}), (K − 1, 3, 3)
+        tail = AS[k] @ A[k - 1].T  # Cov(step end, last midpoint)
+        mid = jax.tree.map(lambda a: a[:k], within)
+        return mid, reach, inner, tail, F[0]
 
-    bs, reach = jax.vmap(one_step)(starts, us)
+    bs, reach, inner, tail, first_f = jax.vmap(one_step)(starts, us)
+    across = first_f[1:] @ tail[:-1]  # Cov(first midpoint of step n, last of step n − 1)
+    first = jnp.concatenate([jnp.zeros((1, 3, 3), dtype), across])
+    cross = jnp.concatenate([first[:, None], inner], axis=1)[..., :2, :2]
     flat = jax.tree.map(lambda a: a.reshape(-1, *a.shape[2:]), bs)
-    return flat, reach.reshape(-1)
+    return flat, reach.reshape(-1), cross.reshape(-1, 2, 2)
 
 
 def _check_shapes(b: Belief, us, substeps) -> None:
@@ -176,7 +256,7 @@ def collision_bound(
         scenario: the world (obstacles, radii, vehicle radius, ``Q`` and its noise model).
         model: the prediction's motion model, ``"arc"`` or ``"euler"`` (static).
         substeps: K, windows per step (static); finer windows inflate the disks less
-            (by at most ``v̄ dt / 2K``) but count a near pass more often.
+            (by at most ``v̄ dt / 2K``), at the cost of more windows to bound.
         beliefs: the N predicted step-end beliefs of ``us`` if already computed
             (:func:`jaxnav.belief.rollout`), else they are computed here.
 
@@ -203,39 +283,49 @@ def collision_bound(
     if beliefs is None:
         beliefs = belief_lib.rollout(b, us, dt, Q, model, scenario.noise_model)
     starts = jax.tree.map(lambda s0, s: jnp.concatenate([s0[None], s[:-1]]), b, beliefs)
-    bs, reach = window_beliefs(us, starts, dt, Q, model, scenario.noise_model, substeps)
+    bs, reach, cross = _windows(us, starts, dt, Q, model, scenario.noise_model, substeps)
     # the first window always counts (the current pose); a braked window adds nothing new
     counts = (reach > 0).astype(dtype).at[0].set(1.0)
-    inflation = reach
+    inflation = reach[:, None]
     cov = bs.cov
     parts = _inverse_parts(cov[:, 0, 0], 0.5 * (cov[:, 0, 1] + cov[:, 1, 0]), cov[:, 1, 1])
     parts = tuple(p[:, None] for p in parts)
     vehicle = jnp.asarray(scenario.vehicle_radius, dtype)
     x, y = bs.mean[:, 0:1], bs.mean[:, 1:2]
-    pairs = []  # (NK, ·) per kind of obstacle
+
+    def per_obstacle(dx, dy, rho, length=None, density=True):  # (N K, M) -> (M,)
+        # the smaller of two bounds on the union over windows: the sum of the windows'
+        # bounds, and the first window's half-plane plus each later entry (module doc, 3)
+        windows = _pair_bound(dx, dy, *parts, rho, length, density)
+        t, inside, u = _half_planes(dx, dy, *parts[:4], rho)
+        return jnp.minimum(
+            jnp.sum(counts[:, None] * windows, axis=0), _entries(t, inside, u, counts, cross)
+        )
+
+    terms = []  # (M,) per kind of obstacle
     if scenario.obstacles.shape[0]:
         obs = jnp.asarray(scenario.obstacles, dtype)
-        rho = jnp.asarray(scenario.obstacle_radii, dtype)[None, :] + vehicle + inflation[:, None]
-        pairs.append(_pair_bound(obs[None, :, 0] - x, obs[None, :, 1] - y, *parts, rho))
+        rho = jnp.asarray(scenario.obstacle_radii, dtype)[None, :] + vehicle + inflation
+        terms.append(per_obstacle(obs[None, :, 0] - x, obs[None, :, 1] - y, rho))
     metric = (parts[0], -parts[1], parts[2])  # adj(S), ∝ S⁻¹: Mahalanobis-closest points
     if scenario.segments.shape[0]:
         segs = jnp.asarray(scenario.segments, dtype)
         dx, dy = geometry.segment_offsets(x, y, segs, metric)
-        rho = jnp.asarray(scenario.segment_radii, dtype)[None, :] + vehicle + inflation[:, None]
+        rho = jnp.asarray(scenario.segment_radii, dtype)[None, :] + vehicle + inflation
         length = jnp.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])[None, :]
-        pairs.append(_pair_bound(dx, dy, *parts, rho, length))
+        terms.append(per_obstacle(dx, dy, rho, length))
     if scenario.polygons.shape[0]:
         polygons = jnp.asarray(scenario.polygons, dtype)
         edges = geometry.polygon_edges(polygons).reshape(-1, 4)
         dx, dy = geometry.segment_offsets(x, y, edges, metric)
-        edge_pairs = _pair_bound(dx, dy, *parts, vehicle + inflation[:, None], density=False)
+        per_edge = per_obstacle(dx, dy, vehicle + inflation, density=False)
         # the edges' half-planes cover the inside only for a mean outside the polygon
-        inside = jnp.any(geometry.inside_polygons(x[:, 0], y[:, 0], polygons), axis=-1)
-        pairs.append(jnp.where(inside[:, None], 1.0, edge_pairs))
+        inside = geometry.inside_polygons(x[:, 0], y[:, 0], polygons) & (counts[:, None] > 0)
+        polygon_terms = jnp.sum(per_edge.reshape(polygons.shape[:2]), axis=1)
+        terms.append(jnp.where(jnp.any(inside, axis=0), 1.0, polygon_terms))
     total = jnp.zeros((), dtype)
-    if pairs:
-        pair = pairs[0] if len(pairs) == 1 else jnp.concatenate(pairs, axis=1)
-        total = jnp.sum(counts[:, None] * pair)
+    for term in terms:
+        total = total + jnp.sum(term)
     if movers:  # every window counts: a mover moves while the vehicle is braked
         n = us.shape[0]
         total = total + jnp.sum(_mover_pairs(bs, reach, n, substeps, dt, scenario))
