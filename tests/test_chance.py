@@ -88,12 +88,16 @@ def first_feasible_rank(s):
 
 
 def assert_same_decision(a, b):
+    """The same decision bit for bit; its risk to a few ulps: the bound's log and exp are
+    vectorised differently for different batch sizes (a vmap of 300 differs from one of 16
+    in the last bit of the same candidate's bound), and the two searches batch differently."""
     for field in scoring.Decision._fields:
-        if field != "num_feasible":
+        if field not in ("num_feasible", "risk"):
             for x, y in zip(
                 jax.tree.leaves(getattr(a, field)), jax.tree.leaves(getattr(b, field)), strict=True
             ):
                 np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=field)
+    np.testing.assert_allclose(float(a.risk), float(b.risk), rtol=1e-14, atol=0)
 
 
 def test_the_search_in_progress_order_decides_as_bounding_every_candidate():

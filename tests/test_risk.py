@@ -914,10 +914,12 @@ def test_monotone_in_uncertainty_where_it_should_be():
     """Scaling the start covariance and Q by c² never lowers the bound while every (window,
     obstacle) pair is ≥ 1.5 σ away from the inflated disk; nearer than that, neither the
     bound nor the true probability is monotone (a small disk at the mean)."""
-    # Why this regime: each pair's bound is e^{−t²/2} min(½, 1/(t√2π), ρ²/(2√det S)) with the
+    # Why this regime: each window's bound is min(Φ̄(t), e^{−t²/2} ρ²/(2√det S)) with the
     # half-plane distance t ∝ 1/c and √det S ∝ c² (covariances are linear in (P₀, Q)). The
     # half-plane term grows with c; the density term ∝ c⁻² e^{−t₀²/2c²} grows iff t ≥ √2;
-    # the inflation grows with c too. So t ≥ 1.5 > √2 everywhere ⇒ non-decreasing in c.
+    # the inflation grows with c too; the entries' bound φ(t')/t' (…) has the correlations
+    # fixed (scaling leaves them) and grows as t, t' fall. So t ≥ 1.5 > √2 everywhere ⇒
+    # non-decreasing in c.
     us = pieces([(1.0, 0.0, 1.0)], [(1.0, 0.0, 1.0)], [(1.0, 0.0, 1.0)])
     k = risk.SUBSTEPS
     bounds, regime = [], []

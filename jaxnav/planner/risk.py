@@ -41,7 +41,7 @@ def disk_bound(
 
     >>> import jax.numpy as jnp
     >>> b = disk_bound(jnp.zeros(2), jnp.eye(2), jnp.array([3.0, 0.0]), jnp.asarray(1.0))
-    >>> 0.0228 < float(b) < 0.06  # Monte Carlo: 0.0205
+    >>> 0.0205 < float(b) < 0.0228  # Monte Carlo: 0.0205; the half-plane x ≥ 2: 0.02275
     True
     """
     dtype = jnp.result_type(mean, cov, float)
@@ -88,17 +88,21 @@ def _pair_bound(dx, dy, ayy, axy, axx, sqrt_det, det, rho, length=None, density=
     ``πρ² + 2ρ·length`` enters the density bound. ``density=False`` keeps the half-plane
     bound alone (polygon edges, whose union must cover the polygon's inside).
     """
-    tiny = jnp.finfo(jnp.result_type(dx, float)).tiny
     t, inside, _ = _half_planes(dx, dy, ayy, axy, axx, sqrt_det, rho)
-    t = jnp.where(inside, 0.0, t)
-    half_plane = jnp.where(inside, 1.0, jnp.minimum(0.5, 1.0 / (jnp.sqrt(2 * math.pi) * t)))
+    return _window_terms(t, inside, sqrt_det, rho, length, density)
+
+
+def _window_terms(t, inside, sqrt_det, rho, length=None, density=True):
+    """:func:`_pair_bound` from the half-plane distances: the half-plane's probability
+    ``Φ̄(t)`` (1 where it holds the mean), or the density bound where that is smaller."""
+    tiny = jnp.finfo(jnp.result_type(t, float)).tiny
+    bound = jnp.where(inside, 1.0, ndtr(-t))
     if density:
         area = rho * rho if length is None else rho * (rho + (2 / math.pi) * length)
-        half_plane = jnp.minimum(
-            half_plane, area / (2.0 * jnp.where(sqrt_det > tiny, sqrt_det, tiny))
-        )
-    # a point mass (det = 0) outside the disk has t = +inf: exp gives exactly 0
-    return jnp.exp(-0.5 * t * t) * jnp.minimum(half_plane, 1.0)
+        peak = area / (2.0 * jnp.where(sqrt_det > tiny, sqrt_det, tiny))
+        # a point mass (det = 0) outside the disk has t = +inf: exp gives exactly 0
+        bound = jnp.minimum(bound, peak * jnp.exp(-0.5 * jnp.square(jnp.where(inside, 0.0, t))))
+    return bound
 
 
 def _entry_bound(t, t_prev, r):
@@ -296,8 +300,8 @@ def collision_bound(
     def per_obstacle(dx, dy, rho, length=None, density=True):  # (N K, M) -> (M,)
         # the smaller of two bounds on the union over windows: the sum of the windows'
         # bounds, and the first window's half-plane plus each later entry (module doc, 3)
-        windows = _pair_bound(dx, dy, *parts, rho, length, density)
         t, inside, u = _half_planes(dx, dy, *parts[:4], rho)
+        windows = _window_terms(t, inside, parts[3], rho, length, density)
         return jnp.minimum(
             jnp.sum(counts[:, None] * windows, axis=0), _entries(t, inside, u, counts, cross)
         )
