@@ -616,6 +616,31 @@ def test_window_cross_covariances_match_the_linearised_motion():
         assert np.all(np.asarray(cross)[0] == 0)
 
 
+def test_window_cross_covariances_after_an_expected_update():
+    """Across a step's end that the planner assumes measured (``risk_updates``), the error
+    restarts as ``(I − K)`` times the prior one: a sensor far noisier than the belief leaves
+    the open-loop cross-covariance, a perfect one leaves none (consecutive windows across
+    that end independent); within a step nothing changes."""
+    k = risk.SUBSTEPS
+    b, s, us = cases()[0]
+    u = jnp.asarray(us[0])
+    Q = s.Q
+
+    def cross(R):
+        ends = jaxnav.belief.rollout(b, u, DT, Q, "arc", s.noise_model, R=R)
+        starts = jax.tree.map(lambda a, e: jnp.concatenate([a[None], e[:-1]]), b, ends)
+        return np.asarray(risk._windows(u, starts, DT, Q, "arc", s.noise_model, k)[2])
+
+    open_loop = cross(None)
+    blind = cross(1e8 * jnp.eye(3))
+    perfect = cross(1e-10 * jnp.eye(3))
+    boundaries = [k * n for n in range(1, u.shape[0])]
+    assert np.all(np.abs(open_loop[boundaries]) > 1e-4)  # correlated without an update
+    np.testing.assert_allclose(blind[boundaries], open_loop[boundaries], rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(perfect[boundaries], 0.0, atol=1e-8)
+    np.testing.assert_allclose(perfect[1:k], open_loop[1:k], rtol=1e-12)  # step 1 unchanged
+
+
 # ---------------------------------------------------------------------------------------
 # 2: one Gaussian against one disk
 

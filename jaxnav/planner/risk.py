@@ -177,6 +177,31 @@ def window_beliefs(
     return _windows(us, starts, dt, Q, model, noise, substeps)[:2]
 
 
+def _inverse3(S):
+    """Inverses of symmetric 3 × 3 matrices (…, 3, 3) by the adjugate, 0 where singular: a
+    gain of 0 makes the windows it joins uncorrelated, which can only raise the bound."""
+    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 0, 2]
+    d, e, f = S[..., 1, 1], S[..., 1, 2], S[..., 2, 2]
+    adj = jnp.stack(
+        [
+            d * f - e * e,
+            c * e - b * f,
+            b * e - c * d,
+            c * e - b * f,
+            a * f - c * c,
+            b * c - a * e,
+            b * e - c * d,
+            b * c - a * e,
+            a * d - b * b,
+        ],
+        axis=-1,
+    ).reshape(S.shape)
+    det = a * adj[..., 0, 0] + b * adj[..., 1, 0] + c * adj[..., 2, 0]
+    scale = jnp.sum(jnp.square(S), axis=(-1, -2)) ** 1.5  # the determinant's own size
+    ok = det > 64 * jnp.finfo(S.dtype).eps * scale
+    return adj * jnp.where(ok, 1 / jnp.where(ok, det, 1), 0)[..., None, None]
+
+
 def _windows(us, starts: Belief, dt, Q, model: str, noise: str, substeps: int):
     """:func:`window_beliefs` and ``cross`` (N K, 2, 2): ``Cov(p_i, p_{i−1})`` of the
     positions at consecutive midpoints (0 for the first), from the linearised motion.
@@ -216,10 +241,14 @@ def _windows(us, starts: Belief, dt, Q, model: str, noise: str, substeps: int):
         inner = AS[1:k] @ jnp.swapaxes(A[: k - 1], -1, -2)  # Cov(x_j, x_{j−1}), (K − 1, 3, 3)
         tail = AS[k] @ A[k - 1].T  # Cov(step end, last midpoint)
         mid = jax.tree.map(lambda a: a[:k], within)
-        return mid, reach, inner, tail, F[0]
+        return mid, reach, inner, tail, F[0], within.cov[k]
 
-    bs, reach, inner, tail, first_f = jax.vmap(one_step)(starts, us)
-    across = first_f[1:] @ tail[:-1]  # Cov(first midpoint of step n, last of step n − 1)
+    bs, reach, inner, tail, first_f, prior = jax.vmap(one_step)(starts, us)
+    # Cov(first midpoint of step n, last of step n − 1). A step may start from the expected
+    # update of the step end before (``starts`` posterior, not ``prior``): its error is then
+    # (I − K) times the prior one (plus sensor noise), with I − K = P⁺ (P⁻)⁻¹.
+    gain = starts.cov[1:] @ _inverse3(prior[:-1])
+    across = first_f[1:] @ gain @ tail[:-1]
     first = jnp.concatenate([jnp.zeros((1, 3, 3), dtype), across])
     cross = jnp.concatenate([first[:, None], inner], axis=1)[..., :2, :2]
     flat = jax.tree.map(lambda a: a.reshape(-1, *a.shape[2:]), bs)
