@@ -361,7 +361,10 @@ def coverage_lines(rows: list[dict]) -> list[str]:
         abs(r["predicted_bound"] - r["decision_risk"]) for r in rows if r["source"] != "candidate"
     ]
     if diffs:
-        lines.append(f"max |Decision.risk - recomputed bound|, rule decisions: {max(diffs):.2e}")
+        lines.append(
+            "max |Decision.risk - open-loop bound|, rule decisions (Decision.risk assumes the"
+            f" expected updates after step 1, risk_updates): {max(diffs):.2e}"
+        )
     violators = sorted(
         (r for r in rows if not _covers(r)), key=lambda r: r["predicted_bound"] - r["mc_frequency"]
     )
