@@ -306,6 +306,7 @@ def bench_plan(repeats: int = 7) -> None:
         ),
         ("chance G=1024", jnp.float32, dataclasses.replace(default, num_durations=1024)),
         ("default, bound all", jnp.float32, dataclasses.replace(default, risk_chunk=None)),
+        ("default, 8 windows", jnp.float32, dataclasses.replace(default, risk_substeps=8)),
     ]
     rates, times = {}, {}
     for label, dtype, config in runs:
@@ -359,7 +360,7 @@ def bench_plan(repeats: int = 7) -> None:
     s32 = s.astype(jnp.float32)
     ep = jaxnav.simulate(jax.random.key(0), s32, default)
     states = [jaxnav.belief.Belief(ep.means[k], ep.covs[k]) for k in range(int(ep.metrics.steps))]
-    for label in ("default", "default, bound all"):
+    for label in ("default", "default, bound all", "default, 8 windows"):
         config = dict((r[0], r[2]) for r in runs)[label]
         per = [median_seconds(lambda b=b, c=config: jaxnav.plan(b, s32, c), 3) for b in states]
         times[f"episode {label}"] = statistics.median(per)
@@ -374,6 +375,16 @@ def bench_plan(repeats: int = 7) -> None:
         f"{times['episode default'] * 1e3:.1f} ms",
         f"all bounded: {times['episode default, bound all'] * 1e3:.1f} ms",
         f"{ratio:.1f}× faster",
+    )
+    # The collision bound's windows per step: 8 inflate less (a tighter bound, docs/risk.md
+    # §3) at the cost of twice the windows.
+    ratio = times["episode default, 8 windows"] / times["episode default"]
+    report(
+        "plan",
+        f"the same {len(states)} decisions, 4 windows per step (default) against 8",
+        f"{times['episode default'] * 1e3:.1f} ms",
+        f"`risk_substeps=8`: {times['episode default, 8 windows'] * 1e3:.1f} ms",
+        f"8 take {ratio:.2f}× as long",
     )
     # The sampling baseline with the same cost-to-go table (built once, outside the timing).
     for rollouts in (256, 1024):

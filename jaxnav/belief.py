@@ -336,6 +336,8 @@ def predict_within(
     pieces = jnp.asarray(pieces, dtype)
     if pieces.ndim != 2 or pieces.shape[1] != 3:
         raise ValueError(f"pieces: expected shape (P, 3), got {pieces.shape}")
+    if not isinstance(jacobians, bool):
+        raise ValueError(f"jacobians: expected a bool (static), got {jacobians!r}")
     mean = jnp.asarray(b.mean, dtype)
     dt = jnp.asarray(dt, dtype)
     t = st.terms_at(

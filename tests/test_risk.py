@@ -616,6 +616,25 @@ def test_window_cross_covariances_match_the_linearised_motion():
         assert np.all(np.asarray(cross)[0] == 0)
 
 
+def test_predict_within_jacobians_give_its_covariances_and_refuse_a_non_bool():
+    """The Jacobians ``predict_within`` returns reproduce its covariances, ``F P Fᵀ + G Q Gᵀ``
+    at every level, and its means move along ``F``'s displacement column; a non-bool
+    ``jacobians`` is a ValueError naming it."""
+    b, s, us = cases()[1]
+    pieces = jnp.asarray(us[0][0])
+    levels = jnp.array([0.1, 0.5, 0.9, 1.0])
+    within, F, G = jaxnav.belief.predict_within(b, pieces, levels, DT, s.Q, jacobians=True)
+    plain = jaxnav.belief.predict_within(b, pieces, levels, DT, s.Q)
+    np.testing.assert_array_equal(np.asarray(within.cov), np.asarray(plain.cov))
+    want = F @ b.cov @ jnp.swapaxes(F, 1, 2) + G @ s.Q @ jnp.swapaxes(G, 1, 2)
+    np.testing.assert_allclose(np.asarray(within.cov), np.asarray(want), rtol=1e-12, atol=1e-15)
+    moved = np.asarray(within.mean) - np.asarray(b.mean)[None, :]
+    np.testing.assert_allclose(np.asarray(F[:, 0, 2]), -moved[:, 1], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(F[:, 1, 2]), moved[:, 0], rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="jacobians"):
+        jaxnav.belief.predict_within(b, pieces, levels, DT, s.Q, jacobians=1)
+
+
 def test_window_cross_covariances_after_an_expected_update():
     """Across a step's end that the planner assumes measured (``risk_updates``), the error
     restarts as ``(I − K)`` times the prior one: a sensor far noisier than the belief leaves
