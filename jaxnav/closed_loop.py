@@ -18,9 +18,9 @@ One episode: sample the true start pose from the start belief; then, until it en
 It ends when the planner reports ``AT_GOAL`` (the estimate is in the goal area: success),
 when the true vehicle disk touches an obstacle (collision: checked at the sampled true
 start, before any decision, and at :data:`COLLISION_SAMPLES` instants inside every step), when
-nothing is feasible (with ``stop_on_infeasible``; otherwise the fallback is executed and the
-episode goes on), or at ``max_steps``. So ``collision`` holds exactly when ``min_clearance <
-0``. The whole episode is one ``lax.while_loop`` with fixed-size histories, so
+nothing is feasible (with ``stop_on_infeasible``, by default for the reward rules only;
+otherwise the fallback is executed and the episode goes on), or at ``max_steps``. So
+``collision`` holds exactly when ``min_clearance < 0``. The whole episode is one ``lax.while_loop`` with fixed-size histories, so
 :func:`simulate_many` vmaps it over PRNG keys (the batch runs until its last episode ends).
 """
 
@@ -196,6 +196,7 @@ class _State(NamedTuple):
     nominal: Float[Array, "K 2"]
     movers: Float[Array, "M 4"]  # true states
     mover_belief: tuple  # (means (M, 4), covs (M, 4, 4)): the vehicle's estimate
+    waited: Int[Array, ""]  # decisions in a row that stood still short of the goal
     history: tuple
 
 
@@ -278,6 +279,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             nominal=mppi.initial_nominal(config, dtype) if sampling else jnp.zeros((0, 2), dtype),
             movers=movers,
             mover_belief=(scenario.movers, scenario.mover_covs),
+            waited=jnp.zeros((), jnp.int32),
             history=records,
         )
         return init
@@ -296,7 +298,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             k_mppi = jax.random.fold_in(kw, _MPPI_STREAM)
             d, nominal = mppi.decide(k_mppi, s.b, s.nominal, world, config, table)
         else:
-            d = planner_lib.plan_core(s.b, world, config, table, running, not batched)
+            d = planner_lib.plan_core(s.b, world, config, table, running, not batched, s.waited)
             nominal = s.nominal
         status = d.status
         stop_here = (status == Status.AT_GOAL) | (
@@ -393,6 +395,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             nominal=pick(s.nominal, nominal),
             movers=pick(s.movers, movers),
             mover_belief=jax.tree.map(pick, s.mover_belief, mover_belief),
+            waited=jnp.where((d.family == -1) & (status != Status.AT_GOAL), s.waited + 1, 0),
             history=jax.tree.map(pick, ended, moved),
         )
 
@@ -506,7 +509,10 @@ def _check_keys(key, batched: bool) -> None:
         raise ValueError("keys: an empty batch (jax.random.split(key, n) with n >= 1)")
 
 
-def _check(scenario, config, max_steps, stop_on_infeasible):
+def _check(scenario, config, max_steps, stop_on_infeasible) -> bool:
+    """Validate :func:`simulate`'s arguments; ``stop_on_infeasible`` resolved (None: stop
+    for the reward rules, whose ``NO_FEASIBLE`` hands the vehicle to a higher-level planner
+    as in the paper, and go on for rule "chance" and MPPI, whose fallback is a move)."""
     check_scenario(scenario)
     if not isinstance(config, PlannerConfig | MPPIConfig):
         raise ValueError(
@@ -514,8 +520,11 @@ def _check(scenario, config, max_steps, stop_on_infeasible):
         )
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be an int >= 1, got {max_steps!r}")
+    if stop_on_infeasible is None:
+        return isinstance(config, PlannerConfig) and config.rule != "chance"
     if not isinstance(stop_on_infeasible, bool):
-        raise ValueError(f"stop_on_infeasible must be a bool, got {stop_on_infeasible!r}")
+        raise ValueError(f"stop_on_infeasible must be a bool or None, got {stop_on_infeasible!r}")
+    return stop_on_infeasible
 
 
 def _table(scenario: Scenario, config, table):
@@ -531,7 +540,7 @@ def simulate(
     config: PlannerConfig | MPPIConfig | None = None,
     *,
     max_steps: int = DEFAULT_MAX_STEPS,
-    stop_on_infeasible: bool = True,
+    stop_on_infeasible: bool | None = None,
     table=None,
 ) -> Episode:
     """Run one closed-loop episode (jit-compiled once per config's static part).
@@ -545,7 +554,10 @@ def simulate(
         max_steps: step limit (traced: step limits up to 64, or up to the same power of
             two, share one program).
         stop_on_infeasible: end the episode when no candidate is feasible (else execute
-            the planner's fallback and go on).
+            the planner's fallback and go on). Default None: True for the reward rules
+            (the paper hands that case to a higher-level planner; their fallback "stop"
+            would stand still to the step limit), False for rule "chance" (its fallback
+            is the least risky move, or standing still when that is less risky) and MPPI.
         table: the map's cost-to-go (:func:`jaxnav.costtogo.build`) when the config uses
             one (an MPPIConfig always does); default: built once for the call (memoised per
             world).
@@ -562,7 +574,7 @@ def simulate(
     """
     config = PlannerConfig() if config is None else config
     _check_keys(key, batched=False)
-    _check(scenario, config, max_steps, stop_on_infeasible)
+    stop_on_infeasible = _check(scenario, config, max_steps, stop_on_infeasible)
     table = _table(scenario, config, table)
     history = _history_size(max_steps)
     args = (key, scenario.traced(), config, max_steps, stop_on_infeasible, table, history)
@@ -575,7 +587,7 @@ def simulate_many(
     config: PlannerConfig | MPPIConfig | None = None,
     *,
     max_steps: int = DEFAULT_MAX_STEPS,
-    stop_on_infeasible: bool = True,
+    stop_on_infeasible: bool | None = None,
     table=None,
 ) -> Episode:
     """:func:`simulate` over a batch of keys (Monte Carlo); leading axis = keys.
@@ -595,7 +607,7 @@ def simulate_many(
     """
     config = PlannerConfig() if config is None else config
     _check_keys(keys, batched=True)
-    _check(scenario, config, max_steps, stop_on_infeasible)
+    stop_on_infeasible = _check(scenario, config, max_steps, stop_on_infeasible)
     table = _table(scenario, config, table)
     history = _history_size(max_steps)
     args = (keys, scenario.traced(), config, max_steps, stop_on_infeasible, table, history)

@@ -49,7 +49,8 @@ class Status(_Named):
         4,
         (
             "rule 'chance': no moving candidate is within the budget but standing still is: "
-            "stand still and observe, decide again at the next step"
+            "stand still and observe, decide again at the next step (at most "
+            "PlannerConfig.wait_limit decisions in a row; then the least risky move)"
         ),
     )
 

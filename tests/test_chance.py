@@ -200,6 +200,70 @@ def test_no_feasible_move_waits_and_reports_it():
     )
 
 
+def least_risky_move(s, config):
+    """The least bound over the candidates that drive in their first step (an oracle from
+    every candidate's own bound, :func:`jaxnav.planner.evaluate`)."""
+    cs, sc = planner.evaluate(s.belief, s, config)
+    usable = np.asarray(cs.valid) & np.asarray(decision._moves_first(sc.controls))
+    return float(np.min(np.asarray(sc.risk)[usable]))
+
+
+def beside_an_obstacle():
+    """Stopped 0.1 m from an obstacle, a quarter of a step's length: every coarse window
+    of every first step touches it, so nothing moving is within the budget; standing
+    still is."""
+    return world([[0.0, 0.25]], radii=[0.05], goal=(4.0, 0.0, 0.0), sigma=0.02)
+
+
+def test_after_wait_limit_decisions_standing_still_the_least_risky_candidate_moves():
+    """Up to ``wait_limit`` decisions in a row wait; the next drives the least risky moving
+    candidate (NO_FEASIBLE, reporting its own horizon bound), whose executed step is within
+    the budget when bounded with four times the windows."""
+    s = beside_an_obstacle()
+    config = dataclasses.replace(PASSES, wait_limit=3)
+    for waited in range(3):
+        d = planner.plan(s.belief, s, config, waited=waited)
+        assert Status(int(d.status)) == Status.WAIT and int(d.family) == -1
+    d = planner.plan(s.belief, s, config, waited=3)
+    assert Status(int(d.status)) == Status.NO_FEASIBLE and int(d.family) >= 0
+    assert float(jnp.sum(jnp.abs(d.controls[0, :, 0]) * d.controls[0, :, 2])) > 0
+    oracle = least_risky_move(s, FULL)
+    assert oracle > config.risk_budget
+    np.testing.assert_allclose(float(d.risk), oracle, rtol=1e-12)
+    np.testing.assert_allclose(
+        float(d.risk), float(risk.collision_bound(s.belief, d.controls, 1.0, s)), rtol=1e-12
+    )
+    step = risk.collision_bound(s.belief, d.controls[:1], 1.0, s, substeps=16)
+    assert (
+        float(step)
+        <= config.risk_budget
+        < float(risk.collision_bound(s.belief, d.controls[:1], 1.0, s))
+    )
+
+
+@pytest.mark.parametrize(
+    ("points", "status"), [(ring(0.6), Status.WAIT), (ring(0.45), Status.NO_FEASIBLE)]
+)
+def test_an_impatient_vehicle_does_not_drive_into_a_wall(points, status):
+    """Wedged in a ring, every first step crosses it: past ``wait_limit`` the decision
+    still stands still (waiting, or as the least risky)."""
+    s = world(points, goal=(4.0, 0.0, 0.0), sigma=0.1)
+    d = planner.plan(s.belief, s, dataclasses.replace(PASSES, wait_limit=0), waited=5)
+    assert Status(int(d.status)) == status and int(d.family) == -1
+
+
+def test_wait_limit_zero_never_waits_and_bad_limits_are_refused():
+    s = beside_an_obstacle()
+    d = planner.plan(s.belief, s, dataclasses.replace(PASSES, wait_limit=0))
+    assert Status(int(d.status)) == Status.NO_FEASIBLE and int(d.family) >= 0
+    for bad in (-1, 2.5, True, "3"):
+        with pytest.raises(ValueError, match="wait_limit"):
+            PlannerConfig(wait_limit=bad)
+    for bad in (-1, 1.0, None):
+        with pytest.raises(ValueError, match="waited"):
+            planner.plan(s.belief, s, PASSES, waited=bad)
+
+
 def test_a_decision_that_is_not_no_feasible_always_moves():
     """Never a stand-still loop called MODIFIED: over random worlds, a chance decision with
     status REFERENCE or MODIFIED drives in its first step."""
@@ -254,6 +318,23 @@ def test_a_braked_vehicle_holds_its_true_pose_in_closed_loop(noise):
     poses = np.asarray(ep.true_poses)
     np.testing.assert_array_equal(poses, np.broadcast_to(poses[0], poses.shape))
     assert not bool(ep.metrics.collision)
+
+
+def test_in_closed_loop_the_vehicle_waits_wait_limit_decisions_then_moves():
+    """Beside an obstacle, the episode goes on (rule "chance" does not stop on NO_FEASIBLE
+    by default): two decisions wait with the true pose held, the third drives the least
+    risky candidate, and the count of waits starts again after it."""
+    s = beside_an_obstacle()
+    ep = jaxnav.simulate(
+        jax.random.key(2), s, dataclasses.replace(PASSES, wait_limit=2), max_steps=4
+    )
+    statuses = [Status(int(x)) for x in ep.statuses if int(x) >= 0]
+    assert statuses[:3] == [Status.WAIT, Status.WAIT, Status.NO_FEASIBLE], statuses
+    poses = np.asarray(ep.true_poses)
+    np.testing.assert_array_equal(poses[:3], np.broadcast_to(poses[0], (3, 3)))
+    assert np.linalg.norm(poses[3, :2] - poses[2, :2]) > 0.1
+    if len(statuses) == 4:  # still in the ring after the move: the count starts again
+        assert statuses[3] in (Status.WAIT, Status.MODIFIED, Status.REFERENCE), statuses
 
 
 def test_noise_model_round_trips_through_toml_and_bad_models_are_refused(tmp_path):

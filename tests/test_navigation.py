@@ -135,10 +135,10 @@ def test_expected_update_rollout_keeps_the_means_and_shrinks_the_covariances():
         jaxnav.belief.rollout(s.belief, us, 1.0, s.Q, R=jnp.eye(2))
 
 
-def _select(risk, progress, stop_risk):
+def _select(risk, progress, stop_risk, impatient=False):
     usable = jnp.ones(len(risk), bool)
     return rules.select_chance(
-        usable, jnp.asarray(risk), jnp.asarray(progress), jnp.asarray(stop_risk), SMALL
+        usable, jnp.asarray(risk), jnp.asarray(progress), jnp.asarray(stop_risk), SMALL, impatient
     )
 
 
@@ -152,6 +152,13 @@ def test_wait_when_nothing_moving_is_within_budget_but_standing_still_is():
     # a feasible move: no wait
     index, _, any_feasible, stop, wait = _select([0.2, 0.005, 0.3], [3.0, 4.0, 2.0], 0.001)
     assert bool(any_feasible) and int(index) == 1 and not bool(stop) and not bool(wait)
+    # impatient (wait_limit reached): the safest move whether or not standing still is
+    # within the budget or less risky; a feasible move is taken as before
+    for stop_risk in (0.001, 0.04, 0.5):
+        index, _, _, stop, wait = _select(*risky, stop_risk, impatient=True)
+        assert int(index) == 1 and not bool(stop) and not bool(wait)
+    index, _, _, stop, _ = _select([0.2, 0.005, 0.3], [3.0, 4.0, 2.0], 0.001, impatient=True)
+    assert int(index) == 1 and not bool(stop)
 
 
 @pytest.mark.parametrize("name", ["wall-detour", "reverse-bay", "room"])

@@ -17,6 +17,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
+
 from jaxnav import costtogo as ctg
 from jaxnav import dynamics
 from jaxnav import reeds_shepp as rs
@@ -103,7 +105,7 @@ class PlannerConfig:
     ``risk_chunk``, ``model``,
     ``ellipse``, ``fallback``, and the refinement's steps and optimiser. Traced (changing
     them reuses the program): ``first_arc_span``, ``risk_budget``, ``risk_weight``,
-    ``k_sigma`` and the refinement's numbers.
+    ``wait_limit``, ``k_sigma`` and the refinement's numbers.
 
     Attributes:
         horizon: N, number of predicted steps (paper: 3).
@@ -141,6 +143,15 @@ class PlannerConfig:
             the same, bit for bit; ``Decision.num_feasible`` counts the feasible candidates
             among those bounded, so only ``None`` gives the full count.
         risk_weight: weight of the risk term of rule ``"risk"`` (world units).
+        wait_limit: rule ``"chance"``: decisions in a row that may stand still (status
+            ``WAIT``, or ``NO_FEASIBLE`` standing still) while nothing moving is within the
+            budget. The next such decision moves on the least risky candidate (status
+            ``NO_FEASIBLE``) if the step it executes, the only one before the next
+            decision, is within the budget when bounded with four times
+            ``risk_substeps`` windows: waiting pays while observations shrink the belief
+            or movers pass, and a vehicle whose belief has converged beside an obstacle
+            would otherwise wait for ever. Default 10 (seconds at ``dt = 1``); 0: never
+            wait.
         model: motion model of the prediction, ``"arc"`` (exact) or ``"euler"`` (paper).
         ellipse: reward ellipse, ``"diag"`` (paper) or ``"full"`` (Mahalanobis).
         k_sigma: ellipse boundary in standard deviations (paper: 1).
@@ -162,6 +173,7 @@ class PlannerConfig:
     risk_updates: bool = True
     risk_chunk: int | None = 64
     risk_weight: float = 1.0
+    wait_limit: int = 10
     model: str = "arc"
     ellipse: str = "diag"
     k_sigma: float = 1.0
@@ -175,6 +187,10 @@ class PlannerConfig:
             raise ValueError(
                 f"PlannerConfig.num_durations must be even (a grid centred on each word's "
                 f"own duration), got {self.num_durations}"
+            )
+        if not isinstance(self.wait_limit, jax.core.Tracer):
+            object.__setattr__(
+                self, "wait_limit", check_int("PlannerConfig", "wait_limit", self.wait_limit, 0)
             )
         for name in ("dt", "first_arc_span", "k_sigma", "risk_budget", "risk_weight"):
             value = check_number("PlannerConfig", name, getattr(self, name), name != "risk_weight")
@@ -220,7 +236,8 @@ class PlannerConfig:
 
 
 register_config(
-    PlannerConfig, ("first_arc_span", "risk_budget", "risk_weight", "k_sigma", "refine")
+    PlannerConfig,
+    ("first_arc_span", "risk_budget", "risk_weight", "wait_limit", "k_sigma", "refine"),
 )
 
 

@@ -16,7 +16,12 @@ from the belief mean to the goal, predicts the N-step beliefs of all of them wit
     within budget but standing still (braked) is, the
     status is ``WAIT`` and the decision is to stand still
     (the next update may make a way feasible); when not even that is, ``NO_FEASIBLE`` with
-    the least risky candidate, or standing still if that is less risky still.
+    the least risky candidate, or standing still if that is less risky still. After
+    ``wait_limit`` decisions in a row that stood still (``waited``), the least risky
+    candidate moves in either case (status ``NO_FEASIBLE``) if the step it executes, bounded
+    with four times the windows, is within the budget (the vehicle can brake at the next
+    decision): a converged belief in front of a gap the bound will not pass would
+    otherwise wait for ever.
 ``"paper"``
     Candidates with reward ≥ 0 first; among them the one whose predicted mean after N steps
     is nearest the goal position (the paper's ``whichDirection``, min norm); ties to the
@@ -46,11 +51,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, Bool, Float, Int
 
 from jaxnav import belief as belief_lib
 from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
+from jaxnav._checks import is_int
 from jaxnav.belief import Belief
 from jaxnav.planner import candidates as cand
 from jaxnav.planner import refine as refine_lib
@@ -151,13 +157,39 @@ def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
     return jnp.sum(jnp.abs(us[:, 0, :, 0]) * us[:, 0, :, 2], axis=-1) > 0
 
 
+def _first_step_bound(b: Belief, us, scenario: Scenario, config: PlannerConfig, substeps=None):
+    """The collision bound of the first step of ``us`` alone (the step executed before
+    the next decision), with ``substeps`` windows (default ``config.risk_substeps``: then a
+    lower bound of the whole horizon's). Its windows start from ``b``; the step-end belief
+    is not used, ``b`` stands in for it."""
+    end = jax.tree.map(lambda a: a[None], b)
+    substeps = config.risk_substeps if substeps is None else substeps
+    return risk_lib.collision_bound(
+        b, us[:1], config.dt, scenario, config.model, substeps, beliefs=end
+    )
+
+
+_CLOSER_LOOK = 4
+"""The impatient move's executed step is bounded with this many times the windows per step:
+a vehicle that stopped within half a window's length of an obstacle has every coarse
+window touching it (a bound near 1 whatever the true probability, which the finer windows
+find near 0), which is how a converged belief comes to wait for ever."""
+
+
 _SCREEN_AFTER = 4
 """Passes of rule "chance"'s search without a feasible candidate before the first steps are
 screened (:func:`_score_chance`)."""
 
 
 def _score_chance(
-    b: Belief, cs: cand.Candidates, scenario, config: PlannerConfig, table, settle, screen=True
+    b: Belief,
+    cs: cand.Candidates,
+    scenario,
+    config: PlannerConfig,
+    table,
+    settle,
+    screen=True,
+    impatient=False,
 ):
     """Rule "chance"'s scores, the collision bound taken in order of progress.
 
@@ -179,6 +211,10 @@ def _score_chance(
     takes a ``lax.cond`` that skips the screen: leave it off under ``vmap``, which would
     compute both branches at every pass.
 
+    ``impatient`` (traced): the decision will not stand still when nothing is feasible
+    (:func:`jaxnav.planner.rules.select_chance`), so the least risky usable candidate is
+    searched for even where standing still is less risky.
+
     Returns the candidates' usable mask, risk, progress and controls, a function from a
     candidate's index to its beliefs, reward and risk, and standing still's ``_Picked``.
     """
@@ -197,13 +233,6 @@ def _score_chance(
     def bound(u, ell):
         s = score_controls(b, u, ell, scenario, config, True, table)
         return s.beliefs, s.reward, s.risk
-
-    def first_step_bound(u):  # the terms of the first step's windows: a lower bound
-        # (its windows start from b: the step-end belief is not used, b stands in for it)
-        end = jax.tree.map(lambda a: a[None], b)
-        return risk_lib.collision_bound(
-            b, u[:1], config.dt, scenario, config.model, config.risk_substeps, beliefs=end
-        )
 
     inf = jnp.asarray(jnp.inf, prog.dtype)
     budget = config.risk_budget
@@ -237,7 +266,7 @@ def _score_chance(
         out, _, _, _, risk = state(carry)
         safest = jnp.min(jnp.where(usable, risk, inf))
         least = jnp.min(jnp.where(out, carry[1], inf))
-        stop_certain = risk[-1] <= jnp.minimum(safest, least)
+        stop_certain = ~impatient & (risk[-1] <= jnp.minimum(safest, least))
         return jnp.any(out) & ~stop_certain & (least <= rules.tie_limit(safest))
 
     def settled(carry):
@@ -261,7 +290,11 @@ def _score_chance(
 
     def screen_pass(carry):
         bounded, _, passes, _, done = carry
-        lower = jnp.where(usable & ~bounded, jax.vmap(first_step_bound)(us), -inf)
+        lower = jnp.where(
+            usable & ~bounded,
+            jax.vmap(lambda u: _first_step_bound(b, u, scenario, config))(us),
+            -inf,
+        )
         return bounded, lower, passes, True, done
 
     def one_pass(carry):
@@ -295,6 +328,7 @@ def plan_core(
     table: ctg.CostToGo | None = None,
     used: bool | Bool[Array, ""] = True,
     screen: bool = True,
+    waited: int | Int[Array, ""] = 0,
 ) -> Decision:
     """:func:`plan` without input validation or jit (for use inside other traced code).
 
@@ -304,17 +338,27 @@ def plan_core(
     after its first pass, so that it does not hold up the others under vmap.
     ``screen=False`` (static) leaves out that search's screen of first steps, whose
     ``lax.cond`` would cost both branches under vmap (the decision is the same).
+    ``waited`` (traced): the decisions just before this one that stood still, in a row (the
+    closed loop counts them); from ``config.wait_limit`` on, rule "chance" moves on its
+    least risky candidate rather than stand still again when nothing is within the budget.
     """
     dtype = b.mean.dtype
     chance = config.rule == "chance"
     cs, reference = _candidates(b, scenario, config, table)
     at_goal = jnp.sum((b.mean[:2] - scenario.goal[:2]) ** 2) <= scenario.goal_eps
     if chance:
+        impatient = jnp.asarray(waited) >= config.wait_limit
         usable, risk, prog, us, picked_at, still = _score_chance(
-            b, cs, scenario, config, table, at_goal | ~jnp.asarray(used), screen
+            b, cs, scenario, config, table, at_goal | ~jnp.asarray(used), screen, impatient
         )
+        # impatient, the least risky move is taken only if the step it executes, bounded
+        # closer, is within the budget (the vehicle can brake at the next decision)
+        safest = rules.lexmin(usable, risk, prog)
+        closer = _CLOSER_LOOK * config.risk_substeps
+        step_risk = _first_step_bound(b, us[safest], scenario, config, closer)
+        step_ok = step_risk <= config.risk_budget
         index, feasible, any_feasible, stop_fallback, wait = rules.select_chance(
-            usable, risk, prog, still.risk, config
+            usable, risk, prog, still.risk, config, impatient & step_ok
         )
         picked = _Picked(us[index], *picked_at(index))
     else:
@@ -458,6 +502,7 @@ def plan(
     scenario: Scenario,
     config: PlannerConfig | None = None,
     table: ctg.CostToGo | None = None,
+    waited: int = 0,
 ) -> Decision:
     """Decide what to do from belief ``b`` in ``scenario`` (jit-compiled once per config).
 
@@ -469,6 +514,10 @@ def plan(
         table: the map's cost-to-go (:func:`jaxnav.costtogo.build`), when the config uses
             one: build it once to plan many decisions in one map. Default: built on first
             use and memoised per world. A table built for another world is refused.
+        waited: decisions in a row just before this one that stood still (a loop of your
+            own counts them, as :func:`jaxnav.simulate` does): from ``config.wait_limit``
+            on, rule "chance" moves on its least risky candidate when nothing is within
+            the budget, instead of waiting again.
 
     Returns:
         A :class:`Decision`; ``decision.controls[0]`` is the control to execute now.
@@ -483,4 +532,6 @@ def plan(
     >>> Status(int(d.status)).label, d.controls.shape
     ('reference', (3, 7, 3))
     """
-    return _plan_jit(*_boundary(b, scenario, config, table))
+    if not is_int(waited) or waited < 0:
+        raise ValueError(f"waited must be an int >= 0, got {waited!r}")
+    return _plan_jit(*_boundary(b, scenario, config, table), waited=jnp.int32(waited))

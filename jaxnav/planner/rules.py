@@ -39,14 +39,20 @@ def select_sequential(feasible, s: Scores, offsets) -> Int[Array, ""]:
     return jnp.where(feasible[up] & (offsets[up] == 0), up, lexmin(both, s.distance, s.length))
 
 
-def select_chance(usable, risk, progress, stop_risk, config: PlannerConfig):
+def select_chance(usable, risk, progress, stop_risk, config: PlannerConfig, impatient=False):
     """Rule "chance" among the ``usable`` candidates (valid, first step moving), given their
     ``risk`` (+inf where not bounded) and ``progress``: (index, feasible mask, any feasible,
-    stop instead of the index, wait)."""
+    stop instead of the index, wait).
+
+    ``impatient`` (traced bool): the vehicle has stood still for ``config.wait_limit``
+    decisions in a row; when nothing is feasible it then moves on the least risky usable
+    candidate instead of standing still again (a converged belief does not make waiting
+    pay)."""
     feasible = usable & (risk <= config.risk_budget)
     any_feasible = jnp.any(feasible)
     safest = lexmin(usable, risk, progress)
     index = jnp.where(any_feasible, lexmin(feasible, progress, risk), safest)
-    stop = ~any_feasible & ((stop_risk <= risk[safest]) | ~jnp.any(usable))
-    wait = ~any_feasible & (stop_risk <= config.risk_budget)
+    prefer_still = ~impatient & (stop_risk <= risk[safest])
+    stop = ~any_feasible & (prefer_still | ~jnp.any(usable))
+    wait = ~any_feasible & ~impatient & (stop_risk <= config.risk_budget)
     return index, feasible, any_feasible, stop | wait, wait
