@@ -20,8 +20,9 @@ when the true vehicle disk touches an obstacle (collision: checked at the sample
 start, before any decision, and at :data:`COLLISION_SAMPLES` instants inside every step), when
 nothing is feasible (with ``stop_on_infeasible``, by default for the reward rules only;
 otherwise the fallback is executed and the episode goes on), or at ``max_steps``. So
-``collision`` holds exactly when ``min_clearance < 0``. The whole episode is one ``lax.while_loop`` with fixed-size histories, so
-:func:`simulate_many` vmaps it over PRNG keys (the batch runs until its last episode ends).
+``collision`` holds exactly when ``min_clearance < 0``. The whole episode is one
+``lax.while_loop`` with fixed-size histories, so :func:`simulate_many` vmaps it over PRNG
+keys (the batch runs until its last episode ends).
 """
 
 from __future__ import annotations
