@@ -382,6 +382,9 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
         def pick(a, b_):
             return jnp.where(stop_here, a, b_)
 
+        # the planner's decisions that stood still short of the goal (MPPI has no family)
+        stood_still = (d.family == -1) & (status != Status.AT_GOAL)
+
         return _State(
             t=jnp.where(stop_here, t, t + 1),
             outcome=outcome,
@@ -396,7 +399,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             nominal=pick(s.nominal, nominal),
             movers=pick(s.movers, movers),
             mover_belief=jax.tree.map(pick, s.mover_belief, mover_belief),
-            waited=jnp.where((d.family == -1) & (status != Status.AT_GOAL), s.waited + 1, 0),
+            waited=s.waited if sampling else jnp.where(stood_still, s.waited + 1, 0),
             history=jax.tree.map(pick, ended, moved),
         )
 

@@ -133,3 +133,21 @@ def test_float32_scenario_runs_in_float32():
     ep = sim.simulate(jax.random.key(0), s, CONFIG, max_steps=MAX_STEPS)
     assert ep.means.dtype == jnp.float32 and ep.metrics.time.dtype == jnp.float32
     assert np.all(np.isfinite(np.asarray(ep.covs)))
+
+
+def test_by_default_only_the_reward_rules_stop_on_no_feasible():
+    """stop_on_infeasible=None: the paper's rules hand NO_FEASIBLE to a higher level (the
+    episode ends), rule "chance" and MPPI execute their fallback and go on; a bool wins."""
+    from jaxnav.mppi import MPPIConfig
+
+    s = open_world()
+    for config, stops in (
+        (CONFIG, True),
+        (PlannerConfig(rule="paper"), True),
+        (PlannerConfig(), False),
+        (MPPIConfig(), False),
+    ):
+        assert sim._check(s, config, MAX_STEPS, None) is stops
+        assert sim._check(s, config, MAX_STEPS, not stops) is (not stops)
+    with pytest.raises(ValueError, match="stop_on_infeasible must be a bool or None"):
+        sim._check(s, CONFIG, MAX_STEPS, 0)
