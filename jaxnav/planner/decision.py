@@ -211,9 +211,9 @@ def _score_chance(
     takes a ``lax.cond`` that skips the screen: leave it off under ``vmap``, which would
     compute both branches at every pass.
 
-    ``impatient`` (traced): the decision will not stand still when nothing is feasible
-    (:func:`jaxnav.planner.rules.select_chance`), so the least risky usable candidate is
-    searched for even where standing still is less risky.
+    ``impatient`` (traced): the decision may move on the least risky usable candidate when
+    nothing is feasible even where standing still is less risky
+    (:func:`jaxnav.planner.rules.select_chance`), so that candidate is searched for exactly.
 
     Returns the candidates' usable mask, risk, progress and controls, a function from a
     candidate's index to its beliefs, reward and risk, and standing still's ``_Picked``.
