@@ -225,12 +225,10 @@ def _running(s: _State):
     return s.outcome == Outcome.RUNNING
 
 
-def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batched=False):
+def _loop(scenario, config, max_steps, stop_on_infeasible, table, history):
     """The closed loop of :func:`simulate_core` as three pure functions of one episode:
     ``start(key)`` (the first state), ``step(state)`` (decide, execute, observe, update)
-    and ``episode(state)`` (the :class:`Episode` of a final state). ``batched`` (static):
-    ``step`` is to be vmapped (the decision then takes no ``lax.cond`` shortcut, which
-    ``vmap`` would compute both ways)."""
+    and ``episode(state)`` (the :class:`Episode` of a final state)."""
     size = max_steps if history is None else history
     sampling = isinstance(config, MPPIConfig)
     dtype = scenario.start.dtype
@@ -299,7 +297,7 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history, batch
             k_mppi = jax.random.fold_in(kw, _MPPI_STREAM)
             d, nominal = mppi.decide(k_mppi, s.b, s.nominal, world, config, table)
         else:
-            d = planner_lib.plan_core(s.b, world, config, table, running, not batched, s.waited)
+            d = planner_lib.plan_core(s.b, world, config, table, running, s.waited)
             nominal = s.nominal
         status = d.status
         stop_here = (status == Status.AT_GOAL) | (
@@ -453,9 +451,7 @@ def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible, ta
     # vmap(simulate_core) would batch the while loop, which traces its body again until
     # the batched carry settles; one loop over a group, stepping it with vmap(step) and
     # keeping the finished episodes as they are, is the same computation traced once.
-    start, step, episode = _loop(
-        scenario, config, max_steps, stop_on_infeasible, table, history, batched=True
-    )
+    start, step, episode = _loop(scenario, config, max_steps, stop_on_infeasible, table, history)
 
     def step_running(states: _State) -> _State:
         running = _running(states)

@@ -71,8 +71,7 @@ def test_chance_picks_the_least_progress_within_budget_brute_force():
     )
 
 
-# The search in progress order, 16 bounds a pass (the first screen after 4 passes without
-# a feasible one: rank 64 on), and every candidate bounded in one pass.
+# The search in progress order, 16 bounds a pass, and every candidate bounded in one pass.
 PASSES = dataclasses.replace(CHANCE, risk_chunk=16)
 FULL = dataclasses.replace(CHANCE, risk_chunk=None)
 
@@ -133,22 +132,17 @@ def ring(radius):
     [(ring(0.6), Status.WAIT), (ring(0.45), Status.NO_FEASIBLE), (wall_at(1.0), Status.MODIFIED)],
     ids=["wait", "none", "late"],
 )
-def test_the_screen_of_first_steps_decides_as_bounding_every_candidate(points, status):
-    """After four passes without a feasible candidate every first step is bounded, and
-    those over budget are not bounded in full: nothing moving is within budget in the ring
-    (standing still is at radius 0.6, not at 0.45), the first feasible candidate comes later
-    behind the wall. The decision, fallback included, is the one of bounding every
-    candidate and of the search without the screen, bit for bit."""
+def test_a_wedged_search_decides_as_bounding_every_candidate(points, status):
+    """Past four passes without a feasible candidate: nothing moving is within budget in
+    the ring (standing still is at radius 0.6, not at 0.45), the first feasible candidate
+    comes later behind the wall. The decision, fallback included, is the one of bounding
+    every candidate, bit for bit."""
     s = world(points, goal=(4.0, 0.0, 0.0), sigma=0.1)
     rank, count = first_feasible_rank(s)
-    assert (rank is None) == (count == 0) and (rank is None or rank >= 4 * 16)  # screened
-    screened = planner.plan(s.belief, s, PASSES)
-    b, traced, _, table = decision._boundary(s.belief, s, PASSES)
-    unscreened = jax.jit(lambda b_, s_: planner.plan_core(b_, s_, PASSES, table, screen=False))
+    assert (rank is None) == (count == 0) and (rank is None or rank >= 4 * 16)
     every = planner.plan(s.belief, s, FULL)
     assert Status(int(every.status)) == status
-    assert_same_decision(screened, every)
-    assert_same_decision(screened, unscreened(b, traced))
+    assert_same_decision(planner.plan(s.belief, s, PASSES), every)
 
 
 def test_a_bad_risk_chunk_is_refused():

@@ -8,6 +8,7 @@ call per shape; the compiled functions are module level and reused.
 """
 
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -664,6 +665,40 @@ def test_vmap_equals_loop(generic_pairs):
         assert int(one.word) == int(batched.word[i])
         assert_close(one.lengths, batched.lengths[i], rtol=1e-12, atol=1e-13)
         assert_close(rs.distance(starts[i], goals[i], 1.0), dist[i], rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_words_and_shortest_is_all_paths_and_shortest_bit_for_bit(dtype):
+    """One evaluation over B + 1 starts gives what the two functions give apart, exactly:
+    random starts and the degenerate ones (the goal itself, its heading ± π, 1e-9 away)."""
+    rng = np.random.default_rng(21)
+    for start, goal, r, _ in _cases()[::3]:
+        others = np.concatenate(
+            [
+                random_poses(rng, 12, 3.0 * r),
+                goal[None] + np.array([[0, 0, 0], [0, 0, np.pi], [0, 0, -np.pi], [1e-9, 0, 0]]),
+                start[None],
+            ]
+        ).astype(dtype)
+        start, goal = start.astype(dtype), goal.astype(dtype)
+        (paths, totals), best = rs.words_and_shortest(start, others, goal, dtype(r))
+        want_paths, want_totals = rs.all_paths(start, goal, dtype(r))
+        want = jax.vmap(lambda p, g=goal, r=r: rs.shortest(p, g, dtype(r)))(others)
+        for got, expected in [(paths, want_paths), (totals, want_totals), (best, want)]:
+            for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(expected), strict=True):
+                assert a.dtype == b.dtype and np.array_equal(a, b), (start, goal, r)
+
+
+def test_words_and_shortest_refuses_bad_others():
+    for others, what in [
+        (np.zeros(3), "have 2 dimension(s)"),
+        (np.zeros((0, 3)), "have shape (B, 3) with B >= 1, got (0, 3)"),
+        (np.zeros((2, 2)), "have shape (B, 3) with B >= 1, got (2, 2)"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(f"others must {what}")):
+            rs.words_and_shortest(np.zeros(3), others, np.ones(3), 1.0)
+    with pytest.raises(ValueError, match="turning_radius too small"):  # an end far away
+        rs.words_and_shortest(np.zeros(3), np.array([[1e160, 0.0, 0.0]]), np.ones(3), 1.0)
 
 
 def test_compiles_once():

@@ -253,9 +253,9 @@ def generate(
 ) -> tuple[Candidates, rs.Path]:
     """All candidates of the named families (static), and the Reeds-Shepp optimum.
 
-    All 48 words are evaluated once from ``start`` (family "words" and the reference); the
-    tails of family "arc" need only the optimum, :func:`jaxnav.reeds_shepp.shortest`
-    (about 4x faster per pose than all words, for 6 G poses). Family "lattice" needs the
+    All 48 words are evaluated from ``start`` (family "words" and the reference) and the
+    optimum from each first arc's end (the tails of family "arc") in one evaluation of the
+    Reeds-Shepp formulas (:func:`jaxnav.reeds_shepp.words_and_shortest`). Family "lattice" needs the
     cost-to-go ``table`` and the horizon's duration ``horizon_time`` (seconds, static).
 
     Returns:
@@ -272,15 +272,16 @@ def generate(
         raise ValueError(f"families must be a non-empty subset of {FAMILIES}, got {families}")
     if "lattice" in families and (table is None or horizon_time is None):
         raise ValueError('family "lattice" needs a cost-to-go table and the horizon_time')
-    here = rs.all_paths(start, goal, turning_radius)
     parts = []
-    if "words" in families:
-        parts.append(word_variants(*here, v_max, num_durations, step))
     if "arc" in families or "lattice" in families:
         arcs = first_arcs(start, turning_radius, v_max, num_durations, step)
     if "arc" in families:
-        tails = jax.vmap(lambda e: rs.shortest(e, goal, turning_radius))(arcs[3])
+        here, tails = rs.words_and_shortest(start, arcs[3], goal, turning_radius)
         parts.append(arc_then_shortest(*arcs[:3], tails, num_durations))
+    else:
+        here = rs.all_paths(start, goal, turning_radius)
+    if "words" in families:
+        parts.insert(0, word_variants(*here, v_max, num_durations, step))
     if "lattice" in families:
         parts.append(lattice_tails(*arcs, table, horizon_time, num_durations))
     return concat(*parts), shortest_of(*here)

@@ -157,13 +157,11 @@ def _moves_first(us: Float[Array, "C N P 3"]) -> Bool[Array, " C"]:
     return jnp.sum(jnp.abs(us[:, 0, :, 0]) * us[:, 0, :, 2], axis=-1) > 0
 
 
-def _first_step_bound(b: Belief, us, scenario: Scenario, config: PlannerConfig, substeps=None):
+def _first_step_bound(b: Belief, us, scenario: Scenario, config: PlannerConfig, substeps):
     """The collision bound of the first step of ``us`` alone (the step executed before
-    the next decision), with ``substeps`` windows (default ``config.risk_substeps``: then a
-    lower bound of the whole horizon's). Its windows start from ``b``; the step-end belief
-    is not used, ``b`` stands in for it."""
+    the next decision), with ``substeps`` windows. Its windows start from ``b``; the
+    step-end belief is not used, ``b`` stands in for it."""
     end = jax.tree.map(lambda a: a[None], b)
-    substeps = config.risk_substeps if substeps is None else substeps
     return risk_lib.collision_bound(
         b, us[:1], config.dt, scenario, config.model, substeps, beliefs=end
     )
@@ -176,44 +174,17 @@ window touching it (a bound near 1 whatever the true probability, which the fine
 find near 0), which is how a converged belief comes to wait for ever."""
 
 
-_SCREEN_AFTER = 4
-"""Passes of rule "chance"'s search without a feasible candidate before the first steps are
-screened (:func:`_score_chance`)."""
-
-
-def _score_chance(
-    b: Belief,
-    cs: cand.Candidates,
-    scenario,
-    config: PlannerConfig,
-    table,
-    settle,
-    screen=True,
-    impatient=False,
-):
+def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfig, table, settle):
     """Rule "chance"'s scores, the collision bound taken in order of progress.
 
     Every candidate's progress needs only its predicted end pose (the means, cheap); the
     covariances, reward and bound (most of a decision's cost) are computed for standing
     still and then the usable candidates in ascending progress, ``config.risk_chunk`` at a
-    time (None: all at once), until the decision is settled: a feasible
-    candidate is found and the next unbounded one is beyond its tie limit, or every
-    usable one is bounded, or ``settle`` (at the goal, or the decision unused). The
-    selection is then that of bounding everything, bit for bit (only ``num_feasible``
-    counts fewer); the bound stays +inf where it was not needed.
-
-    ``screen`` (static): when :data:`_SCREEN_AFTER` passes found nothing within the budget
-    (a vehicle wedged in front of a gap), every candidate's first step is bounded at once
-    (a third of the windows: a lower bound of the whole bound). Those already over the
-    budget are settled as infeasible and the search goes on among the rest; if nothing is
-    feasible, the screened-out ones whose lower bound could still make them the least
-    risky are bounded in full, so the fallback is that of bounding everything too. It
-    takes a ``lax.cond`` that skips the screen: leave it off under ``vmap``, which would
-    compute both branches at every pass.
-
-    ``impatient`` (traced): the decision may move on the least risky usable candidate when
-    nothing is feasible even where standing still is less risky
-    (:func:`jaxnav.planner.rules.select_chance`), so that candidate is searched for exactly.
+    time (None: all at once), until the decision is settled: a feasible candidate is found
+    and the next unbounded one is beyond its tie limit, or every usable one is bounded, or
+    ``settle`` (at the goal, or the decision unused). The selection is then that of
+    bounding everything, bit for bit (only ``num_feasible`` counts fewer); the bound stays
+    +inf where it was not needed.
 
     Returns the candidates' usable mask, risk, progress and controls, a function from a
     candidate's index to its beliefs, reward and risk, and standing still's ``_Picked``.
@@ -228,81 +199,36 @@ def _score_chance(
     n = prog.shape[0]  # the candidates, then standing still
     usable = jnp.append(cs.valid & _moves_first(us[:-1]), False)
     k = n if config.risk_chunk is None else min(config.risk_chunk, n)
-    screen = screen and k < n
 
     def bound(u, ell):
         s = score_controls(b, u, ell, scenario, config, True, table)
         return s.beliefs, s.reward, s.risk
 
     inf = jnp.asarray(jnp.inf, prog.dtype)
-    budget = config.risk_budget
-    # over the budget by more than the rounding of a float32 sum of the bound's terms
-    over = budget * (1 + 1e-3)
     # pass order: standing still first, then the unbounded usable ones by progress (an
     # unreachable end's +inf clipped so that they still come before everything bounded)
     urgency = -jnp.minimum(prog, jnp.finfo(prog.dtype).max)
     shapes = jax.eval_shape(bound, us[0], length[0])[0]
     beliefs = jax.tree.map(lambda a: jnp.zeros((n, *a.shape), a.dtype), shapes)
-    scores = (beliefs, jnp.zeros(n, prog.dtype), jnp.full((n,), inf))
-    # (bounded; the first step's bound where screened, else -inf; full passes; screened;
-    # scores)
-    init = (
-        jnp.zeros(n, bool),
-        jnp.full((n,), -inf),
-        jnp.zeros((), jnp.int32),
-        jnp.zeros((), bool),
-        scores,
-    )
-
-    def state(carry):
-        bounded, lower, *_, (_, _, risk) = carry
-        out = usable & ~bounded & (lower > over)  # infeasible, its full bound not taken
-        left = usable & ~bounded & ~out
-        feasible = usable & (risk <= budget)
-        best = jnp.min(jnp.where(feasible, prog, inf))
-        return out, left, jnp.any(feasible), best, risk
-
-    def fallback_open(carry):  # nothing feasible: could a screened-out one be the safest?
-        out, _, _, _, risk = state(carry)
-        safest = jnp.min(jnp.where(usable, risk, inf))
-        least = jnp.min(jnp.where(out, carry[1], inf))
-        stop_certain = ~impatient & (risk[-1] <= jnp.minimum(safest, least))
-        return jnp.any(out) & ~stop_certain & (least <= rules.tie_limit(safest))
+    # (bounded, (beliefs, reward, risk))
+    init = (jnp.zeros(n, bool), (beliefs, jnp.zeros(n, prog.dtype), jnp.full((n,), inf)))
 
     def settled(carry):
-        _, left, found, best, _ = state(carry)
+        bounded, (_, _, risk) = carry
+        left = usable & ~bounded
+        feasible = usable & (risk <= config.risk_budget)
+        best = jnp.min(jnp.where(feasible, prog, inf))
         upcoming = jnp.min(jnp.where(left, prog, inf))
-        searched = ~jnp.any(left) | (upcoming > rules.tie_limit(best))
-        return (searched & (found | ~fallback_open(carry))) | settle
+        return ~jnp.any(left) | (upcoming > rules.tie_limit(best)) | settle
 
-    def full_pass(carry):
-        bounded, lower, passes, screened, done = carry
-        out, left, _, _, _ = state(carry)
-        # the search's next ones by progress, else the screened-out ones by their bound
-        order = jnp.where(
-            jnp.any(left), jnp.where(left, urgency, -inf), jnp.where(out, -lower, -inf)
-        )
+    def one_pass(carry):
+        bounded, done = carry
+        order = jnp.where(usable & ~bounded, urgency, -inf)
         order = order.at[-1].set(jnp.where(bounded[-1], -inf, inf))
         rows = lax.top_k(order, k)[1]  # past the usable ones: repeats, same values
         new = jax.vmap(bound)(us[rows], length[rows])
         done = jax.tree.map(lambda a, b_: a.at[rows].set(b_), done, new)
-        return bounded.at[rows].set(True), lower, passes + 1, screened, done
-
-    def screen_pass(carry):
-        bounded, _, passes, _, done = carry
-        lower = jnp.where(
-            usable & ~bounded,
-            jax.vmap(lambda u: _first_step_bound(b, u, scenario, config))(us),
-            -inf,
-        )
-        return bounded, lower, passes, True, done
-
-    def one_pass(carry):
-        if not screen:
-            return full_pass(carry)
-        _, left, found, _, _ = state(carry)
-        due = (carry[2] >= _SCREEN_AFTER) & ~carry[3] & ~found & jnp.any(left)
-        return lax.cond(due, screen_pass, full_pass, carry)
+        return bounded.at[rows].set(True), done
 
     # at least one pass (standing still is always bounded)
     carry = lax.while_loop(lambda c: ~c[0][-1] | ~settled(c), one_pass, init)
@@ -327,7 +253,6 @@ def plan_core(
     config: PlannerConfig,
     table: ctg.CostToGo | None = None,
     used: bool | Bool[Array, ""] = True,
-    screen: bool = True,
     waited: int | Int[Array, ""] = 0,
 ) -> Decision:
     """:func:`plan` without input validation or jit (for use inside other traced code).
@@ -336,8 +261,6 @@ def plan_core(
     ``used=False`` (traced) says that the decision will be discarded (a finished episode
     of a batch that still steps): rule "chance"'s search in progress order then stops
     after its first pass, so that it does not hold up the others under vmap.
-    ``screen=False`` (static) leaves out that search's screen of first steps, whose
-    ``lax.cond`` would cost both branches under vmap (the decision is the same).
     ``waited`` (traced): the decisions just before this one that stood still, in a row (the
     closed loop counts them); from ``config.wait_limit`` on, rule "chance" moves on its
     least risky candidate rather than stand still again when nothing is within the budget.
@@ -349,7 +272,7 @@ def plan_core(
     if chance:
         impatient = jnp.asarray(waited) >= config.wait_limit
         usable, risk, prog, us, picked_at, still = _score_chance(
-            b, cs, scenario, config, table, at_goal | ~jnp.asarray(used), screen, impatient
+            b, cs, scenario, config, table, at_goal | ~jnp.asarray(used)
         )
         # impatient, the least risky move is taken only if the step it executes, bounded
         # closer, is within the budget (the vehicle can brake at the next decision)

@@ -7,9 +7,9 @@ method, the tolerances, accuracy, derivatives and validation: see docs/reeds_she
 Parts (private submodules): ``_numerics`` (plain-arithmetic ``atan2``, ``sin``/``cos``, safe
 ``sqrt``), ``_words`` (the word table and :class:`Path`), ``_formulas`` (the base formulas
 on every evaluation row), ``_derivatives`` (implicit-function-theorem JVPs), ``_solver``
-(:func:`all_paths`, :func:`shortest`, :func:`distance`), ``_checks`` (input validation) and
-``_follow`` (:func:`integrate`, :func:`pose_at`, :func:`sample`, :func:`length`,
-:func:`controls`).
+(:func:`all_paths`, :func:`shortest`, :func:`distance`, :func:`words_and_shortest`),
+``_checks`` (input validation) and ``_follow`` (:func:`integrate`, :func:`pose_at`,
+:func:`sample`, :func:`length`, :func:`controls`).
 """
 
 from jaxnav.reeds_shepp._follow import controls as controls
@@ -23,6 +23,7 @@ from jaxnav.reeds_shepp._solver import distance as distance
 from jaxnav.reeds_shepp._solver import distance_jit as distance_jit
 from jaxnav.reeds_shepp._solver import shortest as shortest
 from jaxnav.reeds_shepp._solver import shortest_jit as shortest_jit
+from jaxnav.reeds_shepp._solver import words_and_shortest as words_and_shortest
 from jaxnav.reeds_shepp._words import FAMILIES as FAMILIES
 from jaxnav.reeds_shepp._words import NUM_SEGMENTS as NUM_SEGMENTS
 from jaxnav.reeds_shepp._words import NUM_WORDS as NUM_WORDS
@@ -49,4 +50,5 @@ __all__ = [
     "sample",
     "shortest",
     "word_family",
+    "words_and_shortest",
 ]

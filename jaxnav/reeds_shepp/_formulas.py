@@ -313,15 +313,34 @@ def min_total(g: _Goal):
     return best
 
 
-def word_paths(start, goal, turning_radius):
-    """All 48 words: ``(lengths (48, 5) world units, totals (48,))``."""
-    g = materialised(prepare(start, goal, turning_radius))
-    lengths, row_totals = rows(g)
+def _words(lengths, row_totals, r):
+    """All 48 words from one start's rows (units of r): ``(lengths (48, 5), totals (48,))``
+    in world units."""
     totals = jnp.where(row_totals < jnp.inf, jnp.sum(jnp.abs(lengths), axis=1), jnp.inf)
     # C|C|C: the shorter of the direct and the backward solution.
     d, b = ROW_WORD[NUM_WORDS:], np.arange(NUM_WORDS, len(ROWS))
     better = totals[b] < totals[d]
     lengths = lengths.at[d].set(jnp.where(better[:, None], lengths[b], lengths[d]))
-    totals = totals.at[d].set(jnp.minimum(totals[b], totals[d]))[:NUM_WORDS] * g.r
-    lengths = jnp.where((totals < jnp.inf)[:, None], lengths[:NUM_WORDS] * g.r, 0)
+    totals = totals.at[d].set(jnp.minimum(totals[b], totals[d]))[:NUM_WORDS] * r
+    lengths = jnp.where((totals < jnp.inf)[:, None], lengths[:NUM_WORDS] * r, 0)
     return lengths, totals
+
+
+def word_paths(start, goal, turning_radius):
+    """All 48 words: ``(lengths (48, 5) world units, totals (48,))``."""
+    g = materialised(prepare(start, goal, turning_radius))
+    return _words(*rows(g), g.r)
+
+
+def paths_and_best_rows(start, others, goal, turning_radius):
+    """:func:`word_paths` from ``start`` and, from each of ``others`` (B, 3), the shortest
+    row: ``(lengths (B, 5) world units, row (B,))``, from one evaluation of the rows over all
+    B + 1 starts (the same values, bit for bit, as either alone)."""
+    starts = jnp.concatenate([jnp.asarray(start)[None], jnp.asarray(others)])
+    g = jax.vmap(lambda s: materialised(prepare(s, goal, turning_radius)))(starts)
+    lengths, row_totals = jax.vmap(rows)(g)  # (B + 1, 52, 5), (B + 1, 52)
+    r = g.r[0]
+    words = _words(lengths[0], row_totals[0], r)
+    row = jnp.argmin(row_totals[1:], axis=1).astype(jnp.int32)  # first on ties
+    best = jnp.take_along_axis(lengths[1:], row[:, None, None], axis=1)[:, 0]
+    return words, (best * r, row)

@@ -7,9 +7,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from jaxnav.reeds_shepp._checks import check_pose, check_positive, check_scale
+from jaxnav.reeds_shepp._checks import check_array, check_pose, check_positive, check_scale
 from jaxnav.reeds_shepp._derivatives import distance_core, shortest_core
-from jaxnav.reeds_shepp._formulas import ROW_WORD, word_paths
+from jaxnav.reeds_shepp._formulas import ROW_WORD, paths_and_best_rows, word_paths
 from jaxnav.reeds_shepp._numerics import float_dtype
 from jaxnav.reeds_shepp._words import NUM_WORDS, WORD_STEER, Path
 
@@ -40,6 +40,14 @@ def all_paths_jit(start, goal, turning_radius):
     lengths, totals = word_paths(start, goal, turning_radius)
     steer = jnp.asarray(WORD_STEER)
     return Path(steer, lengths, jnp.arange(NUM_WORDS, dtype=jnp.int32)), totals
+
+
+@jax.jit
+def words_and_shortest_jit(start, others, goal, turning_radius):
+    (lengths, totals), (best, row) = paths_and_best_rows(start, others, goal, turning_radius)
+    words = Path(jnp.asarray(WORD_STEER), lengths, jnp.arange(NUM_WORDS, dtype=jnp.int32))
+    word = jnp.asarray(ROW_WORD, jnp.int32)[row]
+    return (words, totals), Path(jnp.asarray(WORD_STEER)[word], best, word)
 
 
 @jax.jit
@@ -88,6 +96,42 @@ def all_paths(
     """
     _check_problem(start, goal, turning_radius)
     return all_paths_jit(start, goal, turning_radius)
+
+
+def words_and_shortest(
+    start: Float[ArrayLike, " 3"],
+    others: Float[ArrayLike, "B 3"],
+    goal: Float[ArrayLike, " 3"],
+    turning_radius: Float[ArrayLike, ""],
+) -> tuple[tuple[Path, Float[Array, " 48"]], Path]:
+    """:func:`all_paths` from ``start`` and :func:`shortest` from each of ``others``, to one
+    goal, in one evaluation of the formulas over all B + 1 poses (a program half the size
+    of the two apart, with the same values bit for bit).
+
+    Args:
+        start: start pose (x, y, yaw) of :func:`all_paths`.
+        others: (B, 3) start poses of :func:`shortest`, B ≥ 1.
+        goal: goal pose (x, y, yaw) of all of them.
+        turning_radius: minimum turning radius r > 0, world units.
+
+    Returns:
+        ``((paths, totals), shortest)``: as :func:`all_paths`, and a :class:`Path` batched
+        over B (``steer`` (B, 5), ``lengths`` (B, 5), ``word`` (B,)).
+
+    >>> import jax.numpy as jnp
+    >>> goal, others = jnp.array([2.0, 0.0, 0.0]), jnp.array([[-1.0, 0.0, 0.0]])
+    >>> (paths, totals), best = words_and_shortest(jnp.zeros(3), others, goal, 1.0)
+    >>> float(totals.min()), [round(float(a), 4) + 0.0 for a in best.lengths[0]]
+    (2.0, [0.0, 3.0, 0.0, 0.0, 0.0])
+    """
+    _check_problem(start, goal, turning_radius)
+    a = check_array("others", others, ndim=2)
+    if a is not None and (a.shape[0] < 1 or a.shape[1] != 3):
+        raise ValueError(f"others must have shape (B, 3) with B >= 1, got {a.shape}")
+    if a is not None:
+        for pose in a:
+            check_scale(pose, goal, turning_radius)
+    return words_and_shortest_jit(start, others, goal, turning_radius)
 
 
 def shortest(
