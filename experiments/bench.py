@@ -24,9 +24,6 @@ import jax
 
 # float64 rows need x64; float32 inputs stay float32 (every contract function keeps dtypes).
 jax.config.update("jax_enable_x64", True)
-# Imported before anything starts JAX's backend, as a user's script does: jaxnav chooses
-# XLA:CPU's emitters then (jaxnav._cache).
-import jaxnav  # noqa: E402
 
 
 def median_seconds(fn: Callable[[], object], repeats: int = 5) -> float:
@@ -83,6 +80,7 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
     program must not make slower."""
     import jax.numpy as jnp
 
+    import jaxnav
     from jaxnav import closed_loop, planner
     from jaxnav import reeds_shepp as rs
 
@@ -290,6 +288,7 @@ def bench_plan(repeats: int = 7) -> None:
 
     import jax.numpy as jnp
 
+    import jaxnav
     from jaxnav import baseline, mppi, planner
     from jaxnav.status import Status
 
@@ -455,6 +454,7 @@ def bench_simulate(max_steps: int = 30) -> None:
     temporaries of the compiled program)."""
     import jax.numpy as jnp
 
+    import jaxnav
     from jaxnav import closed_loop, planner
 
     s = jaxnav.scenarios.load("paper-fig4a").astype(jnp.float32)
@@ -518,6 +518,7 @@ def bench_costtogo(obstacles: int = 400, repeats: int = 3) -> None:
     import jax.numpy as jnp
     import numpy as np
 
+    import jaxnav
     from jaxnav import costtogo as ctg
 
     rng = np.random.default_rng(0)

@@ -1,5 +1,4 @@
-"""Compilation settings: a persistent cache per user, so that programs compile once per
-machine, and XLA:CPU's classic fusion emitters, so that they compile twice as fast.
+"""A persistent compilation cache per user, so that programs compile once per machine.
 
 On import, jaxnav points JAX's persistent compilation cache at a folder in the user's
 cache directory, unless JAX has one configured already (``JAX_COMPILATION_CACHE_DIR`` or
@@ -8,13 +7,6 @@ empty) it leaves the cache off. A program is written there after its first compi
 (if that took over a second) and read back by later processes: the command line, notebook
 kernels, sweep workers. Tracing still happens in every process; only XLA's compilation is
 saved.
-
-Unless ``XLA_FLAGS`` names the flag already, jaxnav also adds
-``--xla_cpu_use_fusion_emitters=false`` to it before JAX starts its backend: XLA:CPU's
-newer emitters take about half the compile time of a ``plan`` or ``simulate`` program, and
-the classic ones compute the same results at the same run time
-(``experiments/bench.py compile``). ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=true`` keeps
-the newer ones.
 """
 
 from __future__ import annotations
@@ -44,28 +36,11 @@ def cache_dir(environ: Mapping[str, str], configured: str | None) -> str | None:
     return os.path.join(home, "jaxnav", "xla")
 
 
-EMITTERS = "--xla_cpu_use_fusion_emitters"
-
-
-def xla_flags(flags: str) -> str:
-    """``XLA_FLAGS`` with the classic emitters chosen, unless ``flags`` chooses already.
-
-    >>> xla_flags("--xla_force_host_platform_device_count=2")
-    '--xla_force_host_platform_device_count=2 --xla_cpu_use_fusion_emitters=false'
-    >>> xla_flags("--xla_cpu_use_fusion_emitters=true")
-    '--xla_cpu_use_fusion_emitters=true'
-    """
-    return flags if EMITTERS in flags else f"{flags} {EMITTERS}=false".strip()
-
-
 def enable() -> None:
-    """Point JAX's compilation cache at :func:`cache_dir`; choose the emitters in the
-    environment (:func:`xla_flags`), which JAX's backend reads when it starts (a backend
-    started before jaxnav was imported keeps its emitters) and subprocesses inherit."""
+    """Point JAX's compilation cache at :func:`cache_dir`."""
     path = cache_dir(os.environ, jax.config.jax_compilation_cache_dir)
     if path is not None:
         jax.config.update("jax_compilation_cache_dir", path)
-    os.environ["XLA_FLAGS"] = xla_flags(os.environ.get("XLA_FLAGS", ""))
 
 
 # On import, before jaxnav compiles anything: JAX decides at its first compilation whether a

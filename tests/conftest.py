@@ -13,9 +13,21 @@ import gc
 import os
 import tempfile
 
-import jax
 import pytest
 from hypothesis import settings
+
+# XLA:CPU's new fusion emitters take about 40 % of the compile time of a plan or simulate
+# program, and the suite is mostly compilation: the classic emitters give the same results
+# (100 leaves of plan and simulate outputs compared: identical, one float64 leaf off by
+# 1e-18). jaxnav does not choose them for its users: a batched reward-rule simulate runs
+# 3x slower with them (experiments/bench.py simulate). Set before JAX starts its backend;
+# the environment carries it to the suite's subprocesses (CLI, notebooks, Dask workers),
+# whose programs then match the persistent cache's. A flag the caller set is kept.
+_EMITTERS = "--xla_cpu_use_fusion_emitters"
+if _EMITTERS not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_EMITTERS}=false".strip()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
@@ -27,9 +39,6 @@ os.environ.setdefault(
 )
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-# jaxnav chooses XLA:CPU's emitters (jaxnav._cache) before anything starts the backend;
-# the environment carries them to the subprocesses, whose programs then match the cache's.
-import jaxnav  # noqa: E402, F401
 
 settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True, database=None)
 settings.register_profile("long", max_examples=2000, deadline=None)

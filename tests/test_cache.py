@@ -57,26 +57,3 @@ def test_importing_jaxnav_makes_jax_write_programs_to_the_user_cache(tmp_path):
     assert any(name.startswith("jit_") for name in os.listdir(tmp_path / "jaxnav" / "xla"))
     assert _run({"XDG_CACHE_HOME": str(tmp_path / "b"), "JAXNAV_CACHE_DIR": "off"}) == "None"
     assert not (tmp_path / "b").exists()
-
-
-@pytest.mark.parametrize(
-    "flags, want",
-    [
-        (None, "--xla_cpu_use_fusion_emitters=false"),
-        ("--xla_cpu_use_fusion_emitters=true", "--xla_cpu_use_fusion_emitters=true"),
-        (
-            "--xla_backend_optimization_level=1",
-            "--xla_backend_optimization_level=1 --xla_cpu_use_fusion_emitters=false",
-        ),
-    ],
-)
-def test_importing_jaxnav_chooses_the_classic_emitters_unless_xla_flags_does(flags, want):
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    if flags is not None:
-        env["XLA_FLAGS"] = flags
-    script = "import os, jaxnav; print(os.environ['XLA_FLAGS'])"
-    done = subprocess.run(
-        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120
-    )
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == want
