@@ -255,8 +255,9 @@ def generate(
 
     All 48 words are evaluated from ``start`` (family "words" and the reference) and the
     optimum from each first arc's end (the tails of family "arc") in one evaluation of the
-    Reeds-Shepp formulas (:func:`jaxnav.reeds_shepp.words_and_shortest`). Family "lattice" needs the
-    cost-to-go ``table`` and the horizon's duration ``horizon_time`` (seconds, static).
+    Reeds-Shepp formulas (:func:`jaxnav.reeds_shepp.words_and_shortest`). Family
+    "lattice" needs the cost-to-go ``table`` and the horizon's duration ``horizon_time``
+    (seconds, static).
 
     Returns:
         ``(candidates, reference)``: candidates concatenated in :data:`FAMILIES` order, and

@@ -35,26 +35,32 @@ def _check_problem(start, goal, turning_radius) -> None:
     check_scale(start, goal, turning_radius)
 
 
+def _all_words(lengths) -> Path:
+    """The 48 words as one :class:`Path` batch, from their lengths (48, 5)."""
+    return Path(jnp.asarray(WORD_STEER), lengths, jnp.arange(NUM_WORDS, dtype=jnp.int32))
+
+
+def _row_path(lengths, row) -> Path:
+    """The :class:`Path` of evaluation row ``row`` (its word's steer) with ``lengths``."""
+    word = jnp.asarray(ROW_WORD, jnp.int32)[row]
+    return Path(jnp.asarray(WORD_STEER)[word], lengths, word)
+
+
 @jax.jit
 def all_paths_jit(start, goal, turning_radius):
     lengths, totals = word_paths(start, goal, turning_radius)
-    steer = jnp.asarray(WORD_STEER)
-    return Path(steer, lengths, jnp.arange(NUM_WORDS, dtype=jnp.int32)), totals
+    return _all_words(lengths), totals
 
 
 @jax.jit
 def words_and_shortest_jit(start, others, goal, turning_radius):
-    (lengths, totals), (best, row) = paths_and_best_rows(start, others, goal, turning_radius)
-    words = Path(jnp.asarray(WORD_STEER), lengths, jnp.arange(NUM_WORDS, dtype=jnp.int32))
-    word = jnp.asarray(ROW_WORD, jnp.int32)[row]
-    return (words, totals), Path(jnp.asarray(WORD_STEER)[word], best, word)
+    (lengths, totals), best = paths_and_best_rows(start, others, goal, turning_radius)
+    return (_all_words(lengths), totals), _row_path(*best)
 
 
 @jax.jit
 def shortest_jit(start, goal, turning_radius):
-    lengths, k = shortest_core(*_as_float(start, goal, turning_radius))
-    w = jnp.asarray(ROW_WORD, jnp.int32)[k]
-    return Path(jnp.asarray(WORD_STEER)[w], lengths, w)
+    return _row_path(*shortest_core(*_as_float(start, goal, turning_radius)))
 
 
 @jax.jit
@@ -105,8 +111,8 @@ def words_and_shortest(
     turning_radius: Float[ArrayLike, ""],
 ) -> tuple[tuple[Path, Float[Array, " 48"]], Path]:
     """:func:`all_paths` from ``start`` and :func:`shortest` from each of ``others``, to one
-    goal, in one evaluation of the formulas over all B + 1 poses (a program half the size
-    of the two apart, with the same values bit for bit).
+    goal, in one evaluation of the formulas over all B + 1 poses (a program about a third
+    the size of the two apart, with the same values bit for bit).
 
     Args:
         start: start pose (x, y, yaw) of :func:`all_paths`.
