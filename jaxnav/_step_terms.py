@@ -14,6 +14,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 from jaxtyping import Array, ArrayLike, Float
 
 __all__ = [
@@ -299,13 +300,35 @@ def advance(c: Array, sn: Array, ctl: Control) -> Terms:
     T = Σ τ_i, and Σ τ_i X_i, Σ τ_i Y_i with (X_i, Y_i) the displacement after piece i.
     G_i's ω column (third entry τ_i) carried to the step's end by F_P⋯F_{i+1} gains
     τ_i·(-(DY - Y_i), DX - X_i), which sums to (-(T·DY - Σ τ_i Y_i), T·DX - Σ τ_i X_i).
-    Sums start at Python 0.0 (weakly typed: no dtype promotion, exact).
+    One piece is chained directly (its sums start at Python 0.0: exact, no dtype
+    promotion); more go through one ``lax.scan`` over the pieces (:func:`_chained`).
     """
     n = ctl.tau.shape[-1]
-    a = Carry(c, sn)
-    for i in range(n):
-        a = chain(a, ctl, i, downstream=n > 1)
-    return finish(a, downstream=n > 1)
+    if n == 1:
+        return finish(chain(Carry(c, sn), ctl, 0, downstream=False), downstream=False)
+    return finish(_chained(c, sn, ctl)[0])
+
+
+def _chained(c: Array, sn: Array, ctl: Control) -> tuple[Carry, Carry]:
+    """``Carry`` after all pieces of ``ctl`` (last axis), and the ``Carry`` before each
+    (stacked on a leading axis): one ``lax.scan`` over the pieces, whose body is one piece.
+
+    Unrolled, every piece's sums appeared again in each fusion that read them (XLA:CPU
+    recomputes a fusion's inputs per output): 29 % of a default decision's optimised
+    program, which the scan makes 20 % smaller (``experiments/bench.py compile``: the plan
+    compiles in a fifth less time, ``simulate`` in a third less; decisions run as fast).
+    The sums then start at zeros of ``c``'s dtype rather than Python 0.0, and their last
+    bits may differ from the unrolled chain's (FMA contraction follows the fusions)."""
+    zero = jnp.zeros_like(c)
+    init = Carry(c, sn, *(zero for _ in Carry._fields[2:]))
+    pieces = jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0)[..., None], ctl)
+    return lax.scan(_chain_piece, init, pieces)
+
+
+def _chain_piece(a: Carry, piece: Control) -> tuple[Carry, Carry]:
+    """The scan body of :func:`_chained`; one function for every call, so that JAX caches
+    the eager scan's program (a closure compiled it again at every eager call)."""
+    return chain(a, piece, 0), a
 
 
 def terms_at(
@@ -318,23 +341,16 @@ def terms_at(
     is evaluated per level (one sin/cos each instead of P + 1).
     """
     ctl = control(trig(pieces, dt, model, noise), model)
-    prefix = [Carry(c, sn)]
-    for i in range(pieces.shape[0]):
-        prefix.append(chain(prefix[-1], ctl, i))
     fracs = pieces[:, 2]
     ends = jnp.cumsum(fracs)
     count = pieces.shape[0]
     index = jnp.minimum(jnp.sum(ends[None, :] <= levels[:, None], axis=1), count - 1)
     # select by one-hot sums (multiply-adds vectorise on CPU; gathers under vmap do not)
     hot = (index[:, None] == jnp.arange(count)[None, :]).astype(pieces.dtype)  # (K, P)
-
-    def select(values):  # P values (scalars or floats) -> (K,)
-        return hot @ jnp.stack([jnp.zeros_like(c) + v for v in values])
-
-    part = jnp.clip(levels - select(ends - fracs), 0.0, select(fracs))
-    partial = jnp.stack([select(pieces[:, 0]), select(pieces[:, 1]), part], axis=1)
+    part = jnp.clip(levels - hot @ (ends - fracs), 0.0, hot @ fracs)
+    partial = jnp.stack([hot @ pieces[:, 0], hot @ pieces[:, 1], part], axis=1)
     ctl_k = control(trig(partial, dt, model, noise), model)
-    before = Carry(*(select([getattr(a, f) for a in prefix[:-1]]) for f in Carry._fields))
+    before = jax.tree.map(lambda a: hot @ a, _chained(c, sn, ctl)[1])
     return finish(chain(before, ctl_k, slice(None)))
 
 

@@ -442,6 +442,25 @@ def test_second_rollout_call_compiles_nothing():
     assert second.count == 0
 
 
+def test_eager_steps_and_predictions_of_pieces_compile_nothing_after_the_first():
+    """Outside jit, stepping and predicting pieces (P > 1, chained by a scan over the
+    pieces) compiles once per shape, not at every call."""
+    first_u = jnp.asarray([[1.0, 0.3, 0.5], [1.0, -0.2, 0.5]])
+    other_u = jnp.asarray([[0.5, -0.1, 0.25], [-1.0, 0.4, 0.75]])
+    b = Belief(jnp.zeros(3), 0.01 * jnp.eye(3))
+    Q = 0.04 * jnp.eye(2)
+
+    def calls(u):
+        return dynamics.step(b.mean, u, 1.0), belief.predict(b, u, 1.0, Q)
+
+    with _CompileCounter() as first:
+        jax.block_until_ready(calls(first_u))
+    assert first.count >= 1
+    with _CompileCounter() as again:
+        jax.block_until_ready(calls(other_u))
+    assert again.count == 0
+
+
 # ---------------------------------------------------------------------------------------
 # Validation at the boundary
 

@@ -77,8 +77,8 @@ from jaxnav.planner.scoring import (
     horizon_risk,
     path_controls,
     progress,
+    reward_and_risk,
     score,
-    score_controls,
     score_path,
 )
 from jaxnav.scenarios import Scenario, check_scenario
@@ -200,16 +200,17 @@ def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfi
     usable = jnp.append(cs.valid & _moves_first(us[:-1]), False)
     k = n if config.risk_chunk is None else min(config.risk_chunk, n)
 
-    def bound(u, ell):
-        s = score_controls(b, u, ell, scenario, config, True, table)
-        return s.beliefs, s.reward, s.risk
+    def bound(u):
+        return reward_and_risk(b, u, scenario, config)
 
     inf = jnp.asarray(jnp.inf, prog.dtype)
     # pass order: standing still first, then the unbounded usable ones by progress (an
     # unreachable end's +inf clipped so that they still come before everything bounded)
     urgency = -jnp.minimum(prog, jnp.finfo(prog.dtype).max)
-    shapes = jax.eval_shape(bound, us[0], length[0])[0]
-    beliefs = jax.tree.map(lambda a: jnp.zeros((n, *a.shape), a.dtype), shapes)
+    horizon = us.shape[1]
+    beliefs = Belief(
+        jnp.zeros((n, horizon, 3), prog.dtype), jnp.zeros((n, horizon, 3, 3), prog.dtype)
+    )
     # (bounded, (beliefs, reward, risk))
     init = (jnp.zeros(n, bool), (beliefs, jnp.zeros(n, prog.dtype), jnp.full((n,), inf)))
 
@@ -226,7 +227,7 @@ def _score_chance(b: Belief, cs: cand.Candidates, scenario, config: PlannerConfi
         order = jnp.where(usable & ~bounded, urgency, -inf)
         order = order.at[-1].set(jnp.where(bounded[-1], -inf, inf))
         rows = lax.top_k(order, k)[1]  # past the usable ones: repeats, same values
-        new = jax.vmap(bound)(us[rows], length[rows])
+        new = jax.vmap(bound)(us[rows])
         done = jax.tree.map(lambda a, b_: a.at[rows].set(b_), done, new)
         return bounded.at[rows].set(True), done
 

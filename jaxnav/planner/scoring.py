@@ -29,6 +29,7 @@ __all__ = [
     "path_controls",
     "predict",
     "progress",
+    "reward_and_risk",
     "reward_params",
     "score",
     "score_controls",
@@ -177,6 +178,25 @@ def score_path(
     return score_controls(b, us, jnp.sum(jnp.abs(lengths)), scenario, config, with_risk, table)
 
 
+def _predicted(b: Belief, us, scenario: Scenario, config: PlannerConfig, with_risk: bool):
+    """The N predicted beliefs of ``us``, and those with the expected updates when the risk
+    needs them (``config.risk_updates``; else None): one scan for both covariances."""
+    args = (config.dt, scenario.Q, config.model, scenario.noise_model)
+    if with_risk and config.risk_updates:
+        return belief_lib.rollout_pair(b, us, *args, scenario.sensor_cov)
+    return belief_lib.rollout(b, us, *args), None
+
+
+def reward_and_risk(b: Belief, us: Float[Array, "N P 3"], scenario: Scenario, config):
+    """The predicted beliefs, reward (13) and collision bound of controls ``us``: what rule
+    "chance"'s search computes per candidate (its progress is known before)."""
+    bs, updated = _predicted(b, us, scenario, config, True)
+    value = reward_lib.reward(
+        bs.mean, bs.cov, reward_params(scenario, config.k_sigma), config.ellipse
+    )
+    return bs, value, horizon_risk(b, us, bs, scenario, config, updated)
+
+
 def score_controls(
     b: Belief,
     us: Float[Array, "N P 3"],
@@ -189,11 +209,7 @@ def score_controls(
     """:func:`score_path` of a path already turned into its controls ``us`` (its length
     ``length``)."""
     params = reward_params(scenario, config.k_sigma)
-    args = (config.dt, scenario.Q, config.model, scenario.noise_model)
-    if with_risk and config.risk_updates:  # one scan for both covariances
-        bs, updated = belief_lib.rollout_pair(b, us, *args, scenario.sensor_cov)
-    else:
-        bs, updated = belief_lib.rollout(b, us, *args), None
+    bs, updated = _predicted(b, us, scenario, config, with_risk)
     value = reward_lib.reward(bs.mean, bs.cov, params, config.ellipse)
     margin = reward_lib.obstacle_margin(bs.mean, bs.cov, params, config.ellipse)
     dist = jnp.linalg.norm(bs.mean[-1, :2] - scenario.goal[:2])
