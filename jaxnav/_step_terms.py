@@ -318,7 +318,7 @@ def _chained(c: Array, sn: Array, ctl: Control) -> tuple[Carry, Carry]:
     program, which the scan makes 20 % smaller (``experiments/bench.py compile``: the plan
     compiles in a fifth less time, ``simulate`` in a third less; decisions run as fast).
     The sums then start at zeros of ``c``'s dtype rather than Python 0.0, and their last
-    bits may differ from the unrolled chain's (FMA contraction follows the fusions)."""
+    bits may differ from the unrolled chain's (XLA fuses the loop differently)."""
     zero = jnp.zeros_like(c)
     init = Carry(c, sn, *(zero for _ in Carry._fields[2:]))
     pieces = jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0)[..., None], ctl)
