@@ -797,3 +797,13 @@ def test_the_tracing_check_can_fail(full_tracebacks):
 def test_case_ids_are_unique():
     ids = [c.id for c in CASES]
     assert len(ids) == len(set(ids))
+
+
+@pytest.mark.parametrize("shape", [(3, 7), (0, 7, 3), (3, 7, 2)])
+def test_reward_and_risk_refuses_controls_of_the_wrong_shape(shape):
+    """Rule "chance"'s per-candidate scoring names ``us`` when its controls are not (N, P, 3)."""
+    s = jaxnav.scenarios.load("paper-fig4a")
+    with pytest.raises(ValueError, match=r"^us: "):
+        jaxnav.planner.scoring.reward_and_risk(
+            s.belief, jnp.zeros(shape), s, jaxnav.PlannerConfig()
+        )
