@@ -14,7 +14,15 @@ import numbers
 import jax
 import numpy as np
 
-__all__ = ["check_bool", "check_choice", "check_int", "check_number", "is_int", "register_config"]
+__all__ = [
+    "check_bool",
+    "check_choice",
+    "check_int",
+    "check_number",
+    "is_int",
+    "is_option",
+    "register_config",
+]
 
 
 def is_int(value) -> bool:
@@ -57,7 +65,7 @@ def check_choice(owner: str, name: str, value, allowed: tuple) -> None:
         raise ValueError(f"{owner}.{name} must be one of {allowed}, got {value!r}")
 
 
-def register_config(cls: type, traced: tuple[str, ...]) -> type:
+def register_config(cls: type, traced: tuple[str, ...], choices: dict | None = None) -> type:
     """Make the frozen dataclass ``cls`` a pytree: the fields ``traced`` are its children
     (numbers, or nested configs), every other field is static.
 
@@ -65,22 +73,60 @@ def register_config(cls: type, traced: tuple[str, ...]) -> type:
     per distinct static part: changing a traced number reuses the program. Rebuilding from
     leaves skips ``__post_init__`` (the leaves may be tracers; they were checked when the
     config was made).
+
+    ``choices`` maps traced fields that hold a name to their options: such a field is a
+    leaf as its index in the options (an int32; read it with :func:`is_option`), and a
+    concrete index is turned back into the name when the config is rebuilt.
     """
     names = tuple(f.name for f in dataclasses.fields(cls))
-    unknown = set(traced) - set(names)
+    choices = dict(choices or {})
+    unknown = (set(traced) | set(choices)) - set(names)
     if unknown:
         raise ValueError(f"{cls.__name__} has no fields {sorted(unknown)}")
+    if set(choices) - set(traced):
+        raise ValueError(f"{cls.__name__}: choice fields {sorted(choices)} must be traced")
     static = tuple(n for n in names if n not in traced)
 
+    def leaf(name, value):
+        if name in choices and isinstance(value, str):
+            return np.int32(choices[name].index(value))
+        return value
+
+    def field(name, value):
+        if name in choices and not isinstance(value, jax.core.Tracer) and _integer(value):
+            return choices[name][int(value)]
+        return value
+
     def flatten(config):
-        children = tuple(getattr(config, n) for n in traced)
+        children = tuple(leaf(n, getattr(config, n)) for n in traced)
         return children, tuple(getattr(config, n) for n in static)
 
     def unflatten(aux, children):
         config = object.__new__(cls)
-        for name, value in (*zip(static, aux, strict=True), *zip(traced, children, strict=True)):
+        for name, value in zip(static, aux, strict=True):
             object.__setattr__(config, name, value)
+        for name, value in zip(traced, children, strict=True):
+            object.__setattr__(config, name, field(name, value))
         return config
 
     jax.tree_util.register_pytree_node(cls, flatten, unflatten)
     return cls
+
+
+def _integer(value) -> bool:
+    """An integer scalar: a Python or NumPy int, or a concrete integer array of shape ()."""
+    if is_int(value):
+        return True
+    return (
+        isinstance(value, np.ndarray | jax.Array)
+        and value.shape == ()
+        and np.issubdtype(value.dtype, np.integer)
+    )
+
+
+def is_option(value, option: str, options: tuple[str, ...]):
+    """Whether the choice field ``value`` of :func:`register_config` is ``option``: a bool
+    for its name, a traced bool for its index in ``options`` (inside a jitted function)."""
+    if isinstance(value, str):
+        return value == option
+    return jax.numpy.asarray(value) == options.index(option)

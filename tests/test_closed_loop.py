@@ -4,47 +4,53 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import blocked_world
+from helpers import blocked_world, padded
 
 from jaxnav import closed_loop as sim
 from jaxnav import scenarios
 from jaxnav.planner import PlannerConfig
 from jaxnav.status import Outcome, Status
 
+# The config, step limit, obstacle count (padded) and batch size of tests/test_degenerate.py:
+# the same compiled programs.
 CONFIG = PlannerConfig(num_durations=32, rule="sequential")
 MAX_STEPS = 25
+KEYS = jax.random.split(jax.random.key(3), 4)
 
 
-def open_world(sigma=0.05):
+def one_obstacle_world(obstacle, goal, sigma, vehicle_radius):
+    points, radii = padded([obstacle])
     return scenarios.make_scenario(
         [0.0, 0.0, 0.0],
-        [4.0, 1.0, 0.5],
+        goal,
         start_std=[sigma] * 3,
         actuator_std=[sigma] * 2,
         sensor_std=[sigma] * 3,
-        obstacles=[[2.0, -1.5]],
-        vehicle_radius=0.1,
+        obstacles=points,
+        obstacle_radii=radii,
+        vehicle_radius=vehicle_radius,
         goal_eps=0.04,
     )
 
 
+def open_world(sigma=0.05):
+    return one_obstacle_world([2.0, -1.5], [4.0, 1.0, 0.5], sigma, vehicle_radius=0.1)
+
+
 @pytest.fixture(scope="module")
 def batch():
-    keys = jax.random.split(jax.random.key(3), 6)
-    return sim.simulate_many(keys, open_world(), CONFIG, max_steps=MAX_STEPS)
+    return sim.simulate_many(KEYS, open_world(), CONFIG, max_steps=MAX_STEPS)
 
 
 def test_same_key_same_episode_bit_for_bit(batch):
-    keys = jax.random.split(jax.random.key(3), 6)
-    again = sim.simulate_many(keys, open_world(), CONFIG, max_steps=MAX_STEPS)
+    again = sim.simulate_many(KEYS, open_world(), CONFIG, max_steps=MAX_STEPS)
     for a, b in zip(jax.tree.leaves(batch), jax.tree.leaves(again), strict=True):
         np.testing.assert_array_equal(a, b)
 
 
 def test_vmap_over_keys_equals_single_runs(batch):
-    keys = jax.random.split(jax.random.key(3), 6)
-    for i in (0, 5):
-        one = sim.simulate(keys[i], open_world(), CONFIG, max_steps=MAX_STEPS)
+    for i in (0, len(KEYS) - 1):
+        one = sim.simulate(KEYS[i], open_world(), CONFIG, max_steps=MAX_STEPS)
         for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(batch), strict=True):
             np.testing.assert_allclose(a, b[i], rtol=1e-9, atol=1e-12)
 
@@ -52,12 +58,11 @@ def test_vmap_over_keys_equals_single_runs(batch):
 def test_a_shorter_step_limit_reuses_the_program_and_cuts_the_same_episode(batch):
     """max_steps is traced: limits up to 64 share one program. An episode cut at k steps
     is the full one's first k steps, ending with STEP_LIMIT."""
-    keys = jax.random.split(jax.random.key(3), 6)
     compiled = sim._simulate_many_jit._cache_size()
     k = int(np.min(np.asarray(batch.metrics.steps))) - 1
-    cut = sim.simulate_many(keys, open_world(), CONFIG, max_steps=k)
+    cut = sim.simulate_many(KEYS, open_world(), CONFIG, max_steps=k)
     assert sim._simulate_many_jit._cache_size() == compiled
-    assert cut.means.shape == (6, k + 1, 3) and cut.controls.shape[1] == k
+    assert cut.means.shape == (len(KEYS), k + 1, 3) and cut.controls.shape[1] == k
     np.testing.assert_array_equal(cut.metrics.outcome, Outcome.STEP_LIMIT)
     np.testing.assert_array_equal(cut.metrics.steps, k)
     np.testing.assert_array_equal(cut.means, batch.means[:, : k + 1])
@@ -96,16 +101,7 @@ def test_collision_between_step_ends_is_detected_and_never_a_success():
     # the straight path, is 0.56 from both ends (outside the vehicle radius 0.3, so the
     # planner keeps the straight path) but 0.25 from the vehicle at x = 1.5: a collision in
     # step 2. Same shapes and config as the other tests: no new compilation.
-    s = scenarios.make_scenario(
-        [0.0, 0.0, 0.0],
-        [4.0, 0.0, 0.0],
-        start_std=[1e-4] * 3,
-        actuator_std=[1e-4] * 2,
-        sensor_std=[1e-4] * 3,
-        obstacles=[[1.5, 0.25]],
-        vehicle_radius=0.3,
-        goal_eps=0.04,
-    )
+    s = one_obstacle_world([1.5, 0.25], [4.0, 0.0, 0.0], 1e-4, vehicle_radius=0.3)
     ep = sim.simulate(jax.random.key(0), s, CONFIG, max_steps=MAX_STEPS)
     assert int(ep.statuses[0]) == 0  # the Reeds-Shepp optimum (a straight) was free
     assert int(ep.metrics.outcome) == Outcome.COLLISION

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import pad
 
 import jaxnav
 from jaxnav import belief as belief_lib
@@ -222,8 +223,9 @@ def _first_step_draws(ep, s: scenarios.Scenario, model: str):
 
 def test_same_key_same_start_actuator_and_sensor_draws_as_the_planner(table):
     s, key = world(), jax.random.key(5)
+    # the padded world and config of tests/test_closed_loop.py: its compiled program
     planner_ep = jaxnav.simulate(
-        key, s, PlannerConfig(num_durations=8, rule="sequential"), max_steps=2
+        key, pad(s), PlannerConfig(num_durations=32, rule="sequential"), max_steps=2
     )
     mppi_ep = jaxnav.simulate(key, s, CONFIG, max_steps=MAX_STEPS, table=table)
     np.testing.assert_array_equal(planner_ep.true_poses[0], mppi_ep.true_poses[0])

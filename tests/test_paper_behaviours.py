@@ -23,6 +23,7 @@ a binomial bound, ``p̂ ∓ 4·sqrt(p̂(1-p̂)/n)`` rounded outwards (see each c
 import jax
 import numpy as np
 import pytest
+from helpers import pad
 
 import jaxnav
 from jaxnav import analysis, planner, scenarios
@@ -43,6 +44,12 @@ KEY = jax.random.key(2024)
 SEED_FIG4A = 0
 SEED_FIG4B = 5
 SEED_FIG5 = 0
+
+
+def load(name):
+    """A paper world padded with far-away points (``helpers.pad``, which add exactly 0 to
+    every term) to Fig. 4's obstacle count: every figure's decisions use one compiled plan."""
+    return pad(scenarios.load(name), len(scenarios.load("paper-fig4a").obstacles))
 
 
 # ---------------------------------------------------------------- geometry helpers
@@ -129,7 +136,7 @@ def fig4():
     keys = jax.random.split(KEY, N_FIG4)
     out = {}
     for name in ("paper-fig4a", "paper-fig4b"):
-        s = scenarios.load(name)
+        s = load(name)
         batch = jaxnav.simulate_many(keys, s, CONFIG, max_steps=MAX_STEPS)
         taken = [passage_taken(episode(batch, i), s) for i in range(N_FIG4)]
         out[name] = (s, batch, np.array([t or "" for t in taken]))
@@ -138,7 +145,7 @@ def fig4():
 
 @pytest.fixture(scope="module")
 def fig5():
-    s = scenarios.load("paper-fig5")
+    s = load("paper-fig5")
     keys = jax.random.split(KEY, N_FIG5)
     return s, jaxnav.simulate_many(keys, s, CONFIG, max_steps=MAX_STEPS)
 
@@ -147,7 +154,7 @@ def fig5():
 
 
 def test_fig4_layout_has_a_narrow_passage_on_the_optimal_path_and_a_wider_one():
-    s = scenarios.load("paper-fig4a")
+    s = load("paper-fig4a")
     x = wall_column(s)
     gaps = passages(s, x)
     (n0, n1), (w0, w1) = gaps["narrow"], gaps["wide"]
@@ -214,7 +221,7 @@ def test_fig4_first_decision_follows_the_planner_at_both_uncertainties():
     # From the start belief the wall (x >= 10.6) is beyond the 3-step ellipses even at
     # σ = 0.2 (step 3 ends at x ≈ 9.9, σ_x ≈ 0.44): the first decision is the optimum.
     for name in ("paper-fig4a", "paper-fig4b"):
-        s = scenarios.load(name)
+        s = load(name)
         d = jaxnav.plan(s.belief, s, CONFIG)
         assert int(d.status) == Status.REFERENCE
         assert int(d.reference.steer[0]) == 1  # L+ S+ L+
@@ -241,7 +248,7 @@ def test_fig5_fixed_seed_reaches_the_goal_through_a_neutral_goal_step(fig5):
 
 
 def test_fig2_first_decision_lengthens_the_planners_first_left_arc():
-    s = scenarios.load("paper-fig2")
+    s = load("paper-fig2")
     d = jaxnav.plan(s.belief, s, CONFIG)
     assert int(d.reference.steer[0]) == 1  # L+ S+ L+ (π/4, 5.66, π/4)
     assert reference_reward(s.belief, d, s) < 0  # the planner's ellipses hit the obstacles

@@ -10,9 +10,11 @@ from helpers import blocked_world, pad, padded, uniform_world
 
 import jaxnav
 from jaxnav import baseline, planner, scenarios
+from jaxnav._checks import register_config
 from jaxnav.planner import PlannerConfig, decision, scoring
 from jaxnav.planner import candidates as cand
 from jaxnav.planner import reward as reward_lib
+from jaxnav.planner.config import RULES
 from jaxnav.status import Status
 
 G = 32
@@ -144,13 +146,25 @@ def test_blocked_world_reports_no_feasible_and_stops():
 
 
 def test_fallback_best_returns_the_highest_reward_candidate():
+    """... from the program of fallback "stop": the choice is traced, as the numbers are."""
     s = blocked_world()
+    stop = planner.plan(s.belief, s, PAPER)
+    before = decision._plan_jit._cache_size()
     config = dataclasses.replace(PAPER, fallback="best")
     d = planner.plan(s.belief, s, config)
+    assert decision._plan_jit._cache_size() == before
     _, rows = all_scores(s, config)
-    assert int(d.status) == Status.NO_FEASIBLE
+    assert int(d.status) == int(stop.status) == Status.NO_FEASIBLE
     assert float(d.reward) == rows[:, 0].max() < 0
     assert np.any(np.asarray(d.controls[..., 0]) != 0)
+    np.testing.assert_array_equal(stop.controls[..., :2], 0.0)
+    # the choice is a leaf as its index; a config rebuilt from concrete leaves has its name
+    assert jax.tree.leaves(config) != jax.tree.leaves(PAPER)
+    assert jax.tree.map(lambda x: x, config).fallback == "best"
+    with pytest.raises(ValueError, match="PlannerConfig has no fields"):
+        register_config(PlannerConfig, ("k_sigma",), choices={"colour": ("red",)})
+    with pytest.raises(ValueError, match=r"choice fields \['rule'\] must be traced"):
+        register_config(PlannerConfig, ("k_sigma",), choices={"rule": RULES})
 
 
 def test_at_goal_stands_still():

@@ -1,9 +1,10 @@
 """Planner settings: :class:`PlannerConfig`, and :class:`RefineConfig` for the optional refinement.
 
 Both are frozen dataclasses and pytrees. Their *static* fields (what shapes the program:
-horizon, step, grid size, families, rule, models, fallback) select a compiled program;
-their *traced* numbers (ellipse size, risk budget and weight, grid span, the refinement's
-rates and weights) enter it as arguments, so that sweeping one compiles nothing new.
+horizon, step, grid size, families, rule, models) select a compiled program; their *traced*
+numbers (ellipse size, risk budget and weight, grid span, the fallback's choice, the
+refinement's rates and weights) enter it as arguments, so that sweeping one compiles
+nothing new.
 
 >>> import dataclasses, jax
 >>> c = PlannerConfig()
@@ -103,9 +104,10 @@ class PlannerConfig:
     cost-to-go primitives a lattice tail's move takes), ``num_durations``, ``families``,
     ``rule``, ``cost_to_go``, ``lattice``, ``risk_substeps``, ``risk_updates``,
     ``risk_chunk``, ``model``,
-    ``ellipse``, ``fallback``, and the refinement's steps and optimiser. Traced (changing
-    them reuses the program): ``first_arc_span``, ``risk_budget``, ``risk_weight``,
-    ``wait_limit``, ``k_sigma`` and the refinement's numbers.
+    ``ellipse``, and the refinement's steps and optimiser. Traced (changing them reuses the
+    program): ``first_arc_span``, ``risk_budget``, ``risk_weight``, ``wait_limit``,
+    ``k_sigma``, ``fallback`` (as its index in :data:`FALLBACKS`) and the refinement's
+    numbers.
 
     Attributes:
         horizon: N, number of predicted steps (paper: 3).
@@ -201,7 +203,8 @@ class PlannerConfig:
                 f"got {self.risk_budget!r}"
             )
         check_choice("PlannerConfig", "rule", self.rule, RULES)
-        check_choice("PlannerConfig", "fallback", self.fallback, FALLBACKS)
+        if not isinstance(self.fallback, jax.core.Tracer):
+            check_choice("PlannerConfig", "fallback", self.fallback, FALLBACKS)
         check_choice("PlannerConfig", "model", self.model, dynamics.MODELS)
         check_choice("PlannerConfig", "ellipse", self.ellipse, reward_lib.ELLIPSE_VARIANTS)
         check_choice("PlannerConfig", "cost_to_go", self.cost_to_go, COSTS_TO_GO)
@@ -237,7 +240,8 @@ class PlannerConfig:
 
 register_config(
     PlannerConfig,
-    ("first_arc_span", "risk_budget", "risk_weight", "wait_limit", "k_sigma", "refine"),
+    ("first_arc_span", "risk_budget", "risk_weight", "wait_limit", "k_sigma", "fallback", "refine"),
+    choices={"fallback": FALLBACKS},
 )
 
 

@@ -56,7 +56,7 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxnav import belief as belief_lib
 from jaxnav import costtogo as ctg
 from jaxnav import reeds_shepp as rs
-from jaxnav._checks import is_int
+from jaxnav._checks import is_int, is_option
 from jaxnav.belief import Belief
 from jaxnav.planner import candidates as cand
 from jaxnav.planner import refine as refine_lib
@@ -303,11 +303,12 @@ def plan_core(
         any_feasible = feasible[index]
         if config.rule == "risk":
             any_feasible = jnp.any(feasible & cs.reaches_goal)
-        if config.fallback == "best":
-            best = jnp.max(jnp.where(cs.valid, s.reward, -jnp.inf))
-            fallback_index = rules.lexmin(cs.valid & (s.reward >= best), s.distance, s.length)
-            index = jnp.where(any_feasible, index, fallback_index)
-        stop_fallback = ~any_feasible & (config.fallback == "stop")
+        # the fallback's choice is traced (one program for both): its index is cheap
+        to_best = is_option(config.fallback, "best", FALLBACKS)
+        best = jnp.max(jnp.where(cs.valid, s.reward, -jnp.inf))
+        fallback_index = rules.lexmin(cs.valid & (s.reward >= best), s.distance, s.length)
+        index = jnp.where(any_feasible | ~to_best, index, fallback_index)
+        stop_fallback = ~any_feasible & ~to_best
         wait = jnp.zeros((), bool)
         picked = jax.tree.map(lambda a: a[index], _Picked(s.controls, s.beliefs, s.reward, s.risk))
     chosen = jax.tree.map(lambda a: a[index], cs)
