@@ -206,11 +206,13 @@ def simulate_core(
     scenario: Scenario,
     config: PlannerConfig | MPPIConfig,
     max_steps=DEFAULT_MAX_STEPS,
-    stop_on_infeasible: bool = True,
+    stop_on_infeasible: bool | Bool[Array, ""] = True,
     table=None,
     history: int | None = None,
 ) -> Episode:
     """:func:`simulate` without validation or jit (for use in other traced code).
+
+    ``stop_on_infeasible`` may be traced.
 
     ``table``: the cost-to-go of every decision (:func:`jaxnav.planner.resolve_table`;
     for an :class:`~jaxnav.mppi.MPPIConfig`, :func:`jaxnav.mppi.resolve_table`).
@@ -430,9 +432,10 @@ def _loop(scenario, config, max_steps, stop_on_infeasible, table, history):
     return start, step, episode
 
 
-# The configs are pytrees (their static part selects the program) and max_steps is traced
-# under a history size rounded up (_history_size), so that nearby step limits share one.
-_STATIC = ("stop_on_infeasible", "history")
+# The configs are pytrees (their static part selects the program); max_steps is traced
+# under a history size rounded up (_history_size), so that nearby step limits share one,
+# and stop_on_infeasible is traced (a mask of the loop's end: both share one program).
+_STATIC = ("history",)
 _simulate_jit = jax.jit(simulate_core, static_argnames=_STATIC)
 
 

@@ -115,7 +115,9 @@ def test_blocked_start_ends_with_no_feasible_or_keeps_the_fallback():
     ep = sim.simulate(jax.random.key(1), s, CONFIG, max_steps=MAX_STEPS)
     assert Outcome(int(ep.metrics.outcome)) == Outcome.NO_FEASIBLE
     assert int(ep.metrics.steps) == 0 and int(ep.statuses[0]) == Status.NO_FEASIBLE
+    compiled = sim._simulate_jit._cache_size()
     kept = sim.simulate(jax.random.key(1), s, CONFIG, max_steps=MAX_STEPS, stop_on_infeasible=False)
+    assert sim._simulate_jit._cache_size() == compiled  # traced: the same program
     # the fallback (stand still, braked) is executed to the step limit, and nothing moves
     statuses = np.asarray(kept.statuses[: int(kept.metrics.steps)])
     assert np.all(statuses == Status.NO_FEASIBLE) and len(statuses) == MAX_STEPS
