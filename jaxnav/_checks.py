@@ -124,9 +124,10 @@ def _integer(value) -> bool:
     )
 
 
-def is_option(value, option: str, options: tuple[str, ...]):
-    """Whether the choice field ``value`` of :func:`register_config` is ``option``: a bool
-    for its name, a traced bool for its index in ``options`` (inside a jitted function)."""
+def is_option(value, option: str, options: tuple[str, ...]) -> jax.Array:
+    """Whether the choice field ``value`` of :func:`register_config` (its name, or its index
+    in ``options``, traced inside a jitted function) is ``option``: a bool array either way,
+    so that ``~`` negates it (on a Python bool it would give -1 or -2)."""
     if isinstance(value, str):
-        return value == option
+        return jax.numpy.asarray(value == option)
     return jax.numpy.asarray(value) == options.index(option)

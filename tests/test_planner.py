@@ -10,11 +10,11 @@ from helpers import blocked_world, pad, padded, uniform_world
 
 import jaxnav
 from jaxnav import baseline, planner, scenarios
-from jaxnav._checks import register_config
+from jaxnav._checks import is_option, register_config
 from jaxnav.planner import PlannerConfig, decision, scoring
 from jaxnav.planner import candidates as cand
 from jaxnav.planner import reward as reward_lib
-from jaxnav.planner.config import RULES
+from jaxnav.planner.config import FALLBACKS, RULES
 from jaxnav.status import Status
 
 G = 32
@@ -161,6 +161,10 @@ def test_fallback_best_returns_the_highest_reward_candidate():
     # the choice is a leaf as its index; a config rebuilt from concrete leaves has its name
     assert jax.tree.leaves(config) != jax.tree.leaves(PAPER)
     assert jax.tree.map(lambda x: x, config).fallback == "best"
+    # a config closed over in a user's jit keeps its name: the test is a bool array too
+    for value in ("best", np.int32(FALLBACKS.index("best"))):
+        assert bool(~is_option(value, "stop", FALLBACKS))
+        assert not bool(~is_option(value, "best", FALLBACKS))
     with pytest.raises(ValueError, match="PlannerConfig has no fields"):
         register_config(PlannerConfig, ("k_sigma",), choices={"colour": ("red",)})
     with pytest.raises(ValueError, match=r"choice fields \['rule'\] must be traced"):
