@@ -135,6 +135,85 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
 SECTIONS["compile"] = bench_compile
 
 
+def random_maps(count: int, obstacles: int = 16, seed: int = 0):
+    """``count`` random float32 worlds of ``obstacles`` disks each: the goal 4 to 9 m away in
+    any direction, any start and goal heading, the disks in the box round them (none within
+    0.9 m of start or goal), one noise level per world between 0.03 and 0.2."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxnav
+
+    rng = np.random.default_rng(seed)
+    worlds = []
+    for _ in range(count):
+        d, a = rng.uniform(4, 9), rng.uniform(-np.pi, np.pi)
+        start = np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
+        goal = np.array([d * np.cos(a), d * np.sin(a), rng.uniform(-np.pi, np.pi)])
+        lo, hi = np.minimum(start[:2], goal[:2]) - 1.5, np.maximum(start[:2], goal[:2]) + 1.5
+        points, radii = [], []
+        while len(points) < obstacles:
+            p, r = rng.uniform(lo, hi), rng.uniform(0.15, 0.5)
+            if min(np.hypot(*(p - start[:2])), np.hypot(*(p - goal[:2]))) > r + 0.9:
+                points.append(p)
+                radii.append(r)
+        sd = rng.uniform(0.03, 0.2)
+        stds = dict(start_std=[sd, sd, sd / 2], actuator_std=[sd, sd], sensor_std=[sd, sd, sd / 2])
+        worlds.append(
+            jaxnav.scenarios.make_scenario(
+                start, goal, obstacles=points, obstacle_radii=radii, dtype=jnp.float32, **stds
+            )
+        )
+    return worlds
+
+
+def bench_maps(count: int = 12, shapes_of: int = 40) -> None:
+    """Programs compiled, and seconds, for the first default decision on each of ``count``
+    random maps of one obstacle count: the lattice's sides rounded up to multiples of 16
+    points (maps of about the same size share a table shape, so a program) against sides
+    of exactly the map's points (a program per map); and the table shapes of ``shapes_of``
+    such maps (no build). Run it with ``JAXNAV_CACHE_DIR=off`` (as the compile section), so
+    that both compile afresh."""
+    import jaxnav
+    from jaxnav import costtogo as ctg
+    from jaxnav import planner
+
+    config = jaxnav.PlannerConfig()
+    step = ctg._SHAPE_STEP
+    figures = {}
+    for label, shape_step in (("exact sides", 1), ("rounded", step)):
+        ctg._SHAPE_STEP = shape_step
+        lattice = ctg.Lattice()
+        shapes = set()
+        for w in random_maps(shapes_of, seed=1):
+            extent = ctg._extent(w, lattice)
+            shapes.add(ctg._grid(extent, ctg._cell_size(extent, lattice))[1])
+        jax.clear_caches()
+        t0 = time.perf_counter()
+        for w in random_maps(count):
+            jax.block_until_ready(jaxnav.plan(w.belief, w, config, table=ctg.build(w)))
+        seconds = time.perf_counter() - t0
+        programs = planner.decision._plan_jit._cache_size()
+        figures[label] = (programs, seconds, len(shapes))
+        print(
+            f"{label:>11}: {count} maps, {programs} plan programs, {seconds:.0f} s;"
+            f" {shapes_of} maps, {len(shapes)} table shapes"
+        )
+    ctg._SHAPE_STEP = step
+    (p0, t0, n0), (p1, t1, n1) = figures["exact sides"], figures["rounded"]
+    report(
+        "maps",
+        f"first default decision on each of {count} random maps (16 obstacles), float32;"
+        f" table shapes of {shapes_of} more",
+        f"{p1} programs, {t1:.0f} s; {n1} shapes",
+        f"sides not rounded: {p0} programs, {t0:.0f} s; {n0} shapes",
+        f"{t0 / t1:.1f}× faster",
+    )
+
+
+SECTIONS["maps"] = bench_maps
+
+
 # ---------------------------------------------------------------------------------------
 # belief: batched N-step belief rollout (paper eq. 12), against NumPy in the same run
 

@@ -46,6 +46,7 @@ _BIG = 1e30  # "not reached (yet)" during the sweeps; inf afterwards
 _LONG = 4  # bins turned by the lattice's long moves
 _FINE = 4  # the clearance grid is this many times finer than the lattice
 _MAX_STATES = 8_000_000
+_SHAPE_STEP = 16  # lattice sides are multiples of this many points (_grid)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +55,8 @@ class Lattice:
 
     Attributes:
         cell: spacing of the lattice positions, world units; ``None`` (default): 0.2, or
-            the map's larger extent / 150 if that is coarser (at most 150 cells a side).
+            the map's larger extent / 150 if that is coarser (at most 150 cells a side of
+            the map; the lattice rounds each side up to a multiple of 16 points).
         headings: H, heading bins (an arc primitive turns by one bin, 2π/H).
         band_sigma: σ of the costly band round obstacles, world units; ``None``
             (default): :func:`expected_sigma` of the scenario.
@@ -110,7 +112,9 @@ class CostToGo:
 
     Attributes:
         values: (H, X, Y) seconds to the goal area from lattice pose
-            ``(origin + cell (i, j), 2π h / H)``; ``+inf`` where unreachable.
+            ``(origin + cell (i, j), 2π h / H)``; ``+inf`` where unreachable. X and Y are
+            multiples of 16: the lattice covers the map and a margin round it, so that maps
+            of about the same size share compiled programs.
         clearance: (4 X - 3, 4 Y - 3) distance from the vehicle disk to the nearest
             obstacle disk on a grid of spacing ``cell / 4`` from ``origin`` (negative:
             blocked); every fourth entry is a lattice position.
@@ -312,17 +316,21 @@ def _rate(clearance, sigma, band_weight):
 
 
 def _motion(theta, steer, gear, s, r):
-    """Displacement (dx, dy) and heading change of driving ``s`` (world units) of a primitive."""
+    """Displacement (dx, dy) and heading change of driving ``s`` (world units) of a primitive
+    from heading ``theta``.
+
+    The displacement at heading 0, ``r / steer (sin t, 1 - cos t)`` for an arc that turns by
+    ``t`` (``1 - cos t = 2 sin²(t/2)``: no cancellation on short arcs), ``(gear s, 0)`` for
+    a straight, rotated by ``theta``: only the rotation depends on the pose, so under vmap
+    over poses one sine and cosine per pose serve every primitive and sample.
+    """
     turn = steer * gear * s / r
     straight = steer == 0
-    safe = jnp.where(straight, 1.0, steer)
-    dx = jnp.where(
-        straight, gear * s * jnp.cos(theta), r / safe * (jnp.sin(theta + turn) - jnp.sin(theta))
-    )
-    dy = jnp.where(
-        straight, gear * s * jnp.sin(theta), -r / safe * (jnp.cos(theta + turn) - jnp.cos(theta))
-    )
-    return dx, dy, turn
+    radius = r / jnp.where(straight, 1.0, steer)
+    ahead = jnp.where(straight, gear * s, radius * jnp.sin(turn))
+    aside = jnp.where(straight, 0.0, 2 * radius * jnp.sin(turn / 2) ** 2)
+    cos, sin = jnp.cos(theta), jnp.sin(theta)
+    return cos * ahead - sin * aside, sin * ahead + cos * aside, turn
 
 
 def _bilinear(grid, u, w):
@@ -469,6 +477,23 @@ def _solve(
     return jnp.where(v < _BIG, v, jnp.inf), fine, k
 
 
+def _grid(extent, cell: float) -> tuple[tuple[float, float], tuple[int, int]]:
+    """Origin and shape (X, Y) of the lattice that covers ``extent`` at spacing ``cell``.
+
+    Each side is rounded up to a multiple of ``_SHAPE_STEP`` points, the extra ones split
+    on both sides of the map: maps of about the same size then give tables of one shape,
+    and so share the compiled programs of the sweeps, ``plan`` and ``simulate`` (a table's
+    shape is part of their signature).
+    """
+    origin, shape = [], []
+    for lo, hi in ((extent[0], extent[1]), (extent[2], extent[3])):
+        points = math.floor((hi - lo) / cell) + 1
+        rounded = -(-points // _SHAPE_STEP) * _SHAPE_STEP
+        origin.append(lo - (rounded - points) // 2 * cell)
+        shape.append(rounded)
+    return (origin[0], origin[1]), (shape[0], shape[1])
+
+
 def _cell_size(extent, lattice: Lattice) -> float:
     if lattice.cell is not None:
         return lattice.cell
@@ -527,13 +552,12 @@ def _solve_args(scenario: Scenario, lattice: Lattice | None):
         raise ValueError(f"lattice must be a costtogo.Lattice, got {type(lattice).__name__}")
     extent = _extent(scenario, lattice)
     cell = _cell_size(extent, lattice)
-    nx = math.floor((extent[1] - extent[0]) / cell) + 1
-    ny = math.floor((extent[3] - extent[2]) / cell) + 1
-    if nx < 2 or ny < 2 or nx * ny * lattice.headings > _MAX_STATES:
+    origin, (nx, ny) = _grid(extent, cell)
+    if nx * ny * lattice.headings > _MAX_STATES:
         raise ValueError(
             f"Lattice: {nx} x {ny} x {lattice.headings} poses for a map of "
             f"{extent[1] - extent[0]:.3g} x {extent[3] - extent[2]:.3g} at cell {cell:.3g}: "
-            f"choose a cell that gives at least 2 and at most {_MAX_STATES:,} poses"
+            f"choose a cell that gives at most {_MAX_STATES:,} poses"
         )
     goal = np.asarray(scenario.goal, np.float64)
     if not (extent[0] <= goal[0] <= extent[1] and extent[2] <= goal[1] <= extent[3]):
@@ -549,12 +573,12 @@ def _solve_args(scenario: Scenario, lattice: Lattice | None):
         fine = cell / _FINE * np.arange(_FINE * (max(nx, ny) - 1) + 1)
         sigma = sigma_grid(
             scenario,
-            extent[0] + fine[: _FINE * (nx - 1) + 1],
-            extent[2] + fine[: _FINE * (ny - 1) + 1],
+            origin[0] + fine[: _FINE * (nx - 1) + 1],
+            origin[1] + fine[: _FINE * (ny - 1) + 1],
         )
     args = (
         scenario.traced(),
-        jnp.asarray([extent[0], extent[2]], dtype),
+        jnp.asarray(origin, dtype),
         jnp.asarray(cell, dtype),
         jnp.asarray(sigma, dtype),
         jnp.asarray(lattice.band_weight, dtype),

@@ -5,6 +5,7 @@ Tables here share two lattice shapes (an open 10 m square and the bundled worlds
 own bounds), so the sweeps compile a few times only.
 """
 
+import dataclasses
 import math
 
 import jax
@@ -18,6 +19,7 @@ from jaxnav import reeds_shepp as rs
 
 STD = dict(start_std=[0.1] * 3, actuator_std=[0.1] * 2, sensor_std=[0.1] * 3)
 LATTICE = ctg.Lattice()
+BOXES = ((-5.0, 5.0, -5.0, 5.0), (-5.1, 5.05, -4.9, 5.0))  # 51 x 51 and 51 x 50 points
 
 
 def _open(goal=(0.0, 0.0, 0.0), obstacles=(), vehicle_radius=0.1):
@@ -81,9 +83,42 @@ def test_values_are_finite_or_inf_never_nan_and_zero_only_in_the_goal_area(open_
 
 
 def test_outside_the_lattice_adds_the_distance_at_v_max(open_table):
-    inside = float(ctg.lookup(open_table, jnp.array([5.0, 0.0, math.pi])))
-    outside = float(ctg.lookup(open_table, jnp.array([8.0, 0.0, math.pi])))
+    edge = float(open_table.origin[0]) + float(open_table.cell) * (open_table.values.shape[1] - 1)
+    inside = float(ctg.lookup(open_table, jnp.array([edge, 0.0, math.pi])))
+    outside = float(ctg.lookup(open_table, jnp.array([edge + 3.0, 0.0, math.pi])))
     assert outside == pytest.approx(inside + 3.0, rel=1e-6)
+
+
+def test_the_lattice_covers_the_map_on_its_grid_in_sides_of_a_multiple_of_16(open_table):
+    # the map (-5, 5) at cell 0.2 has 51 points a side; the lattice 64, 6 cells before it
+    cell, origin = float(open_table.cell), np.asarray(open_table.origin)
+    assert open_table.values.shape[1:] == (64, 64)
+    np.testing.assert_allclose(origin, [-5.0 - 6 * cell] * 2, rtol=0, atol=1e-12)
+    for extent in ((0.0, 3.0, 0.0, 0.1), (-2.5, 30.1, 1.0, 17.0), (0.0, 32 * 0.2, 0.0, 15 * 0.2)):
+        (x0, y0), (nx, ny) = ctg._grid(extent, 0.2)
+        assert nx % 16 == 0 and ny % 16 == 0
+        for lo, hi, start, n in ((*extent[:2], x0, nx), (*extent[2:], y0, ny)):
+            assert start <= lo and start + 0.2 * (n - 1) >= hi - 1e-9  # covers the map
+            assert (lo - start) / 0.2 == pytest.approx(round((lo - start) / 0.2), abs=1e-9)
+            assert n - 16 < math.floor((hi - lo) / 0.2 + 1e-9) + 1  # rounded up, not more
+
+
+def test_maps_of_about_the_same_size_share_the_compiled_sweeps_and_lookups():
+    # two worlds whose boxes differ by less than a cell round up to one lattice shape: the
+    # table's shape is the only part of a program's signature that follows the map's size
+    worlds = [_open(obstacles=[[1.0, 1.0]]), _open(obstacles=[[-1.0, 2.0]])]
+    worlds = [dataclasses.replace(w, bounds=b) for w, b in zip(worlds, BOXES, strict=True)]
+    ctg._solve.clear_cache()
+    tables = [ctg.build(w) for w in worlds]
+    assert ctg._solve._cache_size() == 1
+    assert tables[0].values.shape == tables[1].values.shape
+    assert not np.array_equal(np.asarray(tables[0].values), np.asarray(tables[1].values))
+    lookup = jax.jit(jax.vmap(ctg.lookup, in_axes=(None, 0)))
+    poses = jnp.array([[1.0, 1.0, 0.0], [-1.0, 2.0, 0.0], [-3.0, -3.0, 0.0]])
+    values = [np.asarray(lookup(t, poses)) for t in tables]
+    assert lookup._cache_size() == 1
+    assert np.isinf(values[0][0]) and np.isinf(values[1][1])  # each table has its obstacle
+    assert np.isfinite(values[0][1]) and np.isfinite(values[1][0])
 
 
 def _box(centre, side, spacing=0.15):
