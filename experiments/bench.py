@@ -530,7 +530,7 @@ def bench_simulate(max_steps: int = 30) -> None:
     (rule ``"chance"``, 3,840 candidates per decision, bounded in order of progress; the
     rate is per decision, so 200 measure it), with the time 1,000 would take; and the peak
     memory XLA plans for 1,000 episodes at the default config (arguments, outputs and
-    temporaries of the compiled program)."""
+    temporaries of one group's program, plus the outputs of the other groups)."""
     import jax.numpy as jnp
 
     import jaxnav
@@ -543,9 +543,10 @@ def bench_simulate(max_steps: int = 30) -> None:
     ):
         keys = jax.random.split(jax.random.key(0), episodes)
         table = planner.resolve_table(s, config, None, s.start.dtype)
+        group = keys[: closed_loop._group_size(episodes)]  # the one program that runs
         t_compile = compile_seconds(
-            closed_loop._simulate_many_jit,
-            *(keys, s.traced(), config, max_steps, True, table),
+            closed_loop._simulate_group_jit,
+            *(group, s.traced(), config, max_steps, True, table),
             closed_loop._history_size(max_steps),
         )
         t0 = time.perf_counter()
@@ -563,14 +564,17 @@ def bench_simulate(max_steps: int = 30) -> None:
             f"{decisions / t:.0f} decisions/s (1,000 episodes ≈ {1000 * t / episodes:.0f} s)",
             ratio="target ≥ 200 decisions/s" if label == "default" else "–",
         )
+    # one group's program runs at a time; the episodes finished so far are held besides
     keys = jax.random.split(jax.random.key(0), 1000)
     config = jaxnav.PlannerConfig()
     table = planner.resolve_table(s, config, None, s.start.dtype)
-    args = (keys, s.traced(), config, max_steps, True, table, closed_loop._history_size(max_steps))
-    memory = closed_loop._simulate_many_jit.lower(*args).compile().memory_analysis()
+    group = keys[: closed_loop._group_size(len(keys))]
+    args = (group, s.traced(), config, max_steps, True, table, closed_loop._history_size(max_steps))
+    memory = closed_loop._simulate_group_jit.lower(*args).compile().memory_analysis()
     peak = sum(
         getattr(memory, f"{part}_size_in_bytes", 0) for part in ("argument", "output", "temp")
     )
+    peak += memory.output_size_in_bytes * (len(keys) / len(group) - 1)
     print(f"peak memory of simulate_many over 1,000 episodes (default): {peak / 2**30:.2f} GiB")
     report(
         "simulate",

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import jax
@@ -49,6 +50,7 @@ __all__ = [
     "COLLISION_SAMPLES",
     "DEFAULT_MAX_STEPS",
     "EPISODE_GROUP",
+    "GROUP_THREADS",
     "Episode",
     "Metrics",
     "simulate",
@@ -440,7 +442,7 @@ _simulate_jit = jax.jit(simulate_core, static_argnames=_STATIC)
 
 
 EPISODE_GROUP = 8
-"""Episodes that :func:`simulate_many` steps together (one vmapped loop); groups run one
+"""Most episodes that :func:`simulate_many` steps together (one vmapped loop); groups run one
 after another. A decision is already thousands of candidates wide, so a wider batch adds
 no vector width, only waiting: every member steps until the group's longest episode ends,
 and rule "chance"'s search takes as many passes as its hardest member. Measured on
@@ -449,8 +451,16 @@ paper-fig4a, float32, 2 cores: the default config 116 decisions/s in groups of 8
 1,090 against 1,217 and 887."""
 
 
+def _group_size(n: int) -> int:
+    """Episodes per group for ``n`` keys: equal groups of at most :data:`EPISODE_GROUP`
+    (the last padded by fewer than one per group)."""
+    return -(-n // -(-n // EPISODE_GROUP))
+
+
 @functools.partial(jax.jit, static_argnames=_STATIC)
-def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible, table, history):
+def _simulate_group_jit(keys, scenario, config, max_steps, stop_on_infeasible, table, history):
+    """One group of episodes, stepped together: a program per group size (at most
+    :data:`EPISODE_GROUP` of them), not per number of keys."""
     # vmap(simulate_core) would batch the while loop, which traces its body again until
     # the batched carry settles; one loop over a group, stepping it with vmap(step) and
     # keeping the finished episodes as they are, is the same computation traced once.
@@ -464,17 +474,41 @@ def _simulate_many_jit(keys, scenario, config, max_steps, stop_on_infeasible, ta
             states,
         )
 
-    def group(keys):
-        states = jax.vmap(start)(keys)
-        states = jax.lax.while_loop(lambda s: jnp.any(_running(s)), step_running, states)
-        return jax.vmap(episode)(states)
+    states = jax.vmap(start)(keys)
+    states = jax.lax.while_loop(lambda s: jnp.any(_running(s)), step_running, states)
+    return jax.vmap(episode)(states)
 
+
+GROUP_THREADS = 2
+"""Groups that :func:`simulate_many` runs at once, each from its own thread. One group's
+program leaves the cores partly idle (its loops are many small steps). Measured on
+paper-fig4a, float32, 2 cores, against one group at a time, alternating: the default
+config (96 episodes) 75 to 84 decisions/s against 54 to 65; Algorithm 1 (1,024
+candidates, 400 episodes) 1,341 to 1,410 against 814 to 967. The episodes are the same,
+bit for bit."""
+
+
+def _simulate_groups(keys, *args) -> Episode:
+    """:func:`_simulate_group_jit` over ``keys`` in groups of :func:`_group_size`, up to
+    :data:`GROUP_THREADS` at once, the episodes concatenated in key order."""
     n = keys.shape[0]
-    groups = -(-n // EPISODE_GROUP)
-    size = -(-n // groups)  # equal groups, padded by at most groups - 1 repeats
+    size = _group_size(n)
+    groups = -(-n // size)
     padded = jnp.concatenate([keys, jnp.repeat(keys[-1:], groups * size - n, axis=0)])
-    out = jax.lax.map(group, padded.reshape(groups, size, *keys.shape[1:]))
-    return jax.tree.map(lambda a: a.reshape(groups * size, *a.shape[2:])[:n], out)
+
+    def group(g: int) -> Episode:
+        return _simulate_group_jit(jax.lax.dynamic_slice_in_dim(padded, g * size, size), *args)
+
+    def done(g: int) -> Episode:
+        return jax.block_until_ready(group(g))
+
+    if any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves((padded, args))):
+        parts = [group(g) for g in range(groups)]  # in a caller's trace (thread-local)
+    else:
+        first = done(0)  # compiles, once rather than in each thread at the same time
+        with ThreadPoolExecutor(GROUP_THREADS) as pool:
+            parts = [first, *pool.map(done, range(1, groups))]
+    return jax.tree.map(lambda *a: jnp.concatenate(a)[:n], *parts)
 
 
 def _history_size(max_steps: int) -> int:
@@ -595,8 +629,11 @@ def simulate_many(
 ) -> Episode:
     """:func:`simulate` over a batch of keys (Monte Carlo); leading axis = keys.
 
-    The episodes run in groups of :data:`EPISODE_GROUP`, each group one vmapped loop, the
-    groups one after another (the fastest measured layout; memory is that of one group).
+    The episodes run in equal groups of at most :data:`EPISODE_GROUP`, each group one
+    vmapped loop, the groups one after another (the fastest measured layout; the working
+    memory is that of one group). The compiled program is one group's, so calls whose
+    groups have the same size share it whatever their number of keys (100 keys and 1,000
+    both run groups of 8; 5 and 10, of 5).
 
     The cost-to-go ``table`` (when the config uses one) is built once for all the keys.
 
@@ -613,5 +650,5 @@ def simulate_many(
     stop_on_infeasible = _check(scenario, config, max_steps, stop_on_infeasible)
     table = _table(scenario, config, table)
     history = _history_size(max_steps)
-    args = (keys, scenario.traced(), config, max_steps, stop_on_infeasible, table, history)
-    return _trim(_simulate_many_jit(*args), max_steps, axis=1)
+    args = (scenario.traced(), config, max_steps, stop_on_infeasible, table, history)
+    return _trim(_simulate_groups(keys, *args), max_steps, axis=1)

@@ -58,15 +58,30 @@ def test_vmap_over_keys_equals_single_runs(batch):
 def test_a_shorter_step_limit_reuses_the_program_and_cuts_the_same_episode(batch):
     """max_steps is traced: limits up to 64 share one program. An episode cut at k steps
     is the full one's first k steps, ending with STEP_LIMIT."""
-    compiled = sim._simulate_many_jit._cache_size()
+    compiled = sim._simulate_group_jit._cache_size()
     k = int(np.min(np.asarray(batch.metrics.steps))) - 1
     cut = sim.simulate_many(KEYS, open_world(), CONFIG, max_steps=k)
-    assert sim._simulate_many_jit._cache_size() == compiled
+    assert sim._simulate_group_jit._cache_size() == compiled
     assert cut.means.shape == (len(KEYS), k + 1, 3) and cut.controls.shape[1] == k
     np.testing.assert_array_equal(cut.metrics.outcome, Outcome.STEP_LIMIT)
     np.testing.assert_array_equal(cut.metrics.steps, k)
     np.testing.assert_array_equal(cut.means, batch.means[:, : k + 1])
     np.testing.assert_array_equal(cut.controls, batch.controls[:, :k])
+
+
+def test_key_counts_with_the_same_group_size_share_one_program():
+    """10 keys run as two groups of 5, each the program of 5 keys, with the same episodes."""
+    keys = jax.random.split(jax.random.key(4), 10)
+    compiled = sim._simulate_group_jit._cache_size()
+    five = sim.simulate_many(keys[:5], open_world(), CONFIG, max_steps=MAX_STEPS)
+    ten = sim.simulate_many(keys, open_world(), CONFIG, max_steps=MAX_STEPS)
+    assert sim._simulate_group_jit._cache_size() == compiled + 1
+    assert ten.means.shape == (10, MAX_STEPS + 1, 3)
+    for a, b in zip(jax.tree.leaves(five), jax.tree.leaves(ten), strict=True):
+        np.testing.assert_array_equal(a, b[:5])
+    one = sim.simulate(keys[-1], open_world(), CONFIG, max_steps=MAX_STEPS)
+    for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(ten), strict=True):
+        np.testing.assert_allclose(a, b[-1], rtol=1e-9, atol=1e-12)
 
 
 def test_open_world_episodes_reach_the_goal_with_consistent_metrics(batch):

@@ -811,3 +811,20 @@ def test_traced_inputs_skip_validation():
     z, g = np.zeros(3), np.ones(3)
     # traced inputs skip validation and stay jit-safe
     assert np.isfinite(jax.jit(rs.distance)(z, g, 1.0))
+
+
+def test_materialised_keeps_every_value_and_is_stored_even_with_a_literal_radius():
+    """The division by a runtime 1 is the identity, bit for bit (signed zeros, infinities,
+    NaN, booleans), and it survives XLA's constant folding when the radius is a literal:
+    the compiled program still divides, so the prepared values are stored once."""
+    from jaxnav.reeds_shepp._formulas import materialised, prepare
+
+    x = jnp.array([0.0, -0.0, 1.5, -2.5e-300, jnp.inf, -jnp.inf, jnp.nan])
+    flags = jnp.array([True, False])
+    y, f = jax.jit(materialised)((x, flags))
+    np.testing.assert_array_equal(np.asarray(y), np.asarray(x))
+    np.testing.assert_array_equal(np.signbit(np.asarray(y)), np.signbit(np.asarray(x)))
+    assert f.dtype == bool and f.tolist() == [True, False]
+    goal = jnp.array([1.0, 2.0, 0.5])
+    hlo = jax.jit(lambda s: materialised(prepare(s, goal, 1.0))).lower(jnp.zeros(3)).compile()
+    assert " divide(" in hlo.as_text()

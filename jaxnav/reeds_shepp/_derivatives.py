@@ -107,7 +107,7 @@ def _shortest_row(start, goal, turning_radius):
     g = materialised(prepare(start, goal, turning_radius))
     lengths, totals = rows(g)
     k = jnp.argmin(totals).astype(jnp.int32)
-    return materialised(jnp.where(totals[k] < jnp.inf, lengths[k] * g.r, 0), g.r), k
+    return materialised(jnp.where(totals[k] < jnp.inf, lengths[k] * g.r, 0)), k
 
 
 @jax.custom_jvp

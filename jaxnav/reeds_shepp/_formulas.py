@@ -47,19 +47,22 @@ class _Goal(NamedTuple):
     per: dict  # same keys -> terms that depend on |vector| only
 
 
-def materialised(g, r=None):
-    """``g`` (a pytree of arrays, by default a :class:`_Goal`) with every leaf divided by a
-    runtime 1 (made from the turning radius ``r``, by default ``g.r``).
+def materialised(g):
+    """``g`` (a pytree of arrays, such as a :class:`_Goal`) with every leaf divided by a
+    runtime 1 made from the leaf itself (2 where a float leaf is NaN, which stays NaN):
+    the same values, bit for bit.
 
     A division is an "expensive" op to XLA: it computes it once and stores it, instead of
     recomputing the whole chain behind a value wherever it is broadcast or reused (without
-    this, evaluating all rows at once is 10-100x slower when batched).
+    this, evaluating all rows at once is 10-100x slower when batched). The 1 depends on
+    the leaf, so that it is not folded away when the inputs are constants (a literal
+    turning radius, which left every chain duplicated: 6,300 fused ops for 860 distinct).
     """
-    r = g.r if r is None else r
-    one = jnp.where(r > 0, 1, 2).astype(r.dtype)
 
     def keep(a):
-        return a / one if a.dtype != bool else (a.astype(one.dtype) / one) > 0.5
+        if a.dtype == bool:
+            return (a.astype(jnp.float32) / jnp.where(a, 1, 2).astype(jnp.float32)) > 0.5
+        return a / jnp.where(a == a, 1, 2).astype(a.dtype)
 
     return jax.tree_util.tree_map(keep, g)
 
@@ -104,8 +107,8 @@ def prepare(start, goal, turning_radius) -> _Goal:
     # Goal in the start frame, in units of the turning radius.
     phi = goal[..., 2] - start[..., 2]
     phi = phi - TWO_PI * jnp.round(phi * (1 / TWO_PI))  # wrapped to [-π, π]
-    s0, c0 = sincos(start[..., 2])
-    sh, ch = sincos(0.5 * phi)
+    # stored once: every formula reads them (recomputed per fusion, they were 15x over)
+    s0, c0, sh, ch = materialised((*sincos(start[..., 2]), *sincos(0.5 * phi)))
     dx, dy = goal[..., 0] - start[..., 0], goal[..., 1] - start[..., 1]
     x = (c0 * dx + s0 * dy) / r
     y = (c0 * dy - s0 * dx) / r
