@@ -530,7 +530,8 @@ def bench_simulate(max_steps: int = 30) -> None:
     (rule ``"chance"``, 3,840 candidates per decision, bounded in order of progress; the
     rate is per decision, so 200 measure it), with the time 1,000 would take; and the peak
     memory XLA plans for 1,000 episodes at the default config (arguments, outputs and
-    temporaries of one group's program, plus the outputs of the other groups)."""
+    temporaries of the programs of ``GROUP_THREADS`` groups, plus the outputs of the
+    others); and each rate against one group at a time in the same run."""
     import jax.numpy as jnp
 
     import jaxnav
@@ -549,9 +550,20 @@ def bench_simulate(max_steps: int = 30) -> None:
             *(group, s.traced(), config, max_steps, True, table),
             closed_loop._history_size(max_steps),
         )
-        t0 = time.perf_counter()
-        eps = jax.block_until_ready(jaxnav.simulate_many(keys, s, config, max_steps=max_steps))
-        t = time.perf_counter() - t0
+
+        def run(threads, keys=keys, config=config):
+            closed_loop.GROUP_THREADS = threads
+            t0 = time.perf_counter()
+            eps = jaxnav.simulate_many(keys, s, config, max_steps=max_steps)
+            return jax.block_until_ready(eps), time.perf_counter() - t0
+
+        threads = closed_loop.GROUP_THREADS
+        try:  # the baseline, one group at a time, alternating with it: the faster of two each
+            runs = [run(n) for _ in range(2) for n in (1, threads)]
+        finally:
+            closed_loop.GROUP_THREADS = threads
+        t_one = min(t for _, t in runs[0::2])
+        eps, t = min(runs[1::2], key=lambda r: r[1])
         decisions = int(eps.metrics.steps.sum()) + episodes  # each episode's last decision
         print(
             f"{label:>10}: {episodes} episodes (float32) in {t:.1f} s after a {t_compile:.1f} s"
@@ -564,7 +576,15 @@ def bench_simulate(max_steps: int = 30) -> None:
             f"{decisions / t:.0f} decisions/s (1,000 episodes ≈ {1000 * t / episodes:.0f} s)",
             ratio="target ≥ 200 decisions/s" if label == "default" else "–",
         )
-    # one group's program runs at a time; the episodes finished so far are held besides
+        print(f"{label:>10}: one group at a time {decisions / t_one:.0f} decisions/s")
+        report(
+            "simulate",
+            f"the same, {threads} groups at a time (`GROUP_THREADS`) against one",
+            f"{decisions / t:.0f} decisions/s",
+            f"one at a time: {decisions / t_one:.0f} decisions/s",
+            f"{t_one / t:.2f}× faster",
+        )
+    # GROUP_THREADS groups' programs run at a time; the finished episodes are held besides
     keys = jax.random.split(jax.random.key(0), 1000)
     config = jaxnav.PlannerConfig()
     table = planner.resolve_table(s, config, None, s.start.dtype)
@@ -574,7 +594,8 @@ def bench_simulate(max_steps: int = 30) -> None:
     peak = sum(
         getattr(memory, f"{part}_size_in_bytes", 0) for part in ("argument", "output", "temp")
     )
-    peak += memory.output_size_in_bytes * (len(keys) / len(group) - 1)
+    peak *= closed_loop.GROUP_THREADS
+    peak += memory.output_size_in_bytes * (len(keys) / len(group) - closed_loop.GROUP_THREADS)
     print(f"peak memory of simulate_many over 1,000 episodes (default): {peak / 2**30:.2f} GiB")
     report(
         "simulate",

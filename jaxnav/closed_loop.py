@@ -442,13 +442,13 @@ _simulate_jit = jax.jit(simulate_core, static_argnames=_STATIC)
 
 
 EPISODE_GROUP = 8
-"""Most episodes that :func:`simulate_many` steps together (one vmapped loop); groups run one
-after another. A decision is already thousands of candidates wide, so a wider batch adds
-no vector width, only waiting: every member steps until the group's longest episode ends,
-and rule "chance"'s search takes as many passes as its hardest member. Measured on
-paper-fig4a, float32, 2 cores: the default config 116 decisions/s in groups of 8 against
-49 with all 100 episodes in one batch and 92 one by one; Algorithm 1 (1,024 candidates)
-1,090 against 1,217 and 887."""
+"""Most episodes that :func:`simulate_many` steps together (one vmapped loop); the groups
+run :data:`GROUP_THREADS` at a time. A decision is already thousands of candidates wide,
+so a wider batch adds no vector width, only waiting: every member steps until the group's
+longest episode ends, and rule "chance"'s search takes as many passes as its hardest
+member. Measured on paper-fig4a, float32, 2 cores: the default config 116 decisions/s in
+groups of 8 against 49 with all 100 episodes in one batch and 92 one by one; Algorithm 1
+(1,024 candidates) 1,090 against 1,217 and 887."""
 
 
 def _group_size(n: int) -> int:
@@ -482,10 +482,10 @@ def _simulate_group_jit(keys, scenario, config, max_steps, stop_on_infeasible, t
 GROUP_THREADS = 2
 """Groups that :func:`simulate_many` runs at once, each from its own thread. One group's
 program leaves the cores partly idle (its loops are many small steps). Measured on
-paper-fig4a, float32, 2 cores, against one group at a time, alternating: the default
-config (96 episodes) 75 to 84 decisions/s against 54 to 65; Algorithm 1 (1,024
-candidates, 400 episodes) 1,341 to 1,410 against 814 to 967. The episodes are the same,
-bit for bit."""
+paper-fig4a, float32, 2 cores, against one group at a time in the same run
+(``experiments/bench.py simulate``): the default config 104 decisions/s against 81,
+Algorithm 1 (1,024 candidates) 1,626 against 1,016. The episodes are the same, bit for
+bit."""
 
 
 def _simulate_groups(keys, *args) -> Episode:
@@ -630,8 +630,8 @@ def simulate_many(
     """:func:`simulate` over a batch of keys (Monte Carlo); leading axis = keys.
 
     The episodes run in equal groups of at most :data:`EPISODE_GROUP`, each group one
-    vmapped loop, the groups one after another (the fastest measured layout; the working
-    memory is that of one group). The compiled program is one group's, so calls whose
+    vmapped loop, :data:`GROUP_THREADS` groups at a time (the fastest measured layout; the
+    working memory is that of that many groups). The compiled program is one group's, so calls whose
     groups have the same size share it whatever their number of keys (100 keys and 1,000
     both run groups of 8; 5 and 10, of 5).
 

@@ -70,17 +70,19 @@ def test_a_shorter_step_limit_reuses_the_program_and_cuts_the_same_episode(batch
 
 
 def test_key_counts_with_the_same_group_size_share_one_program():
-    """10 keys run as two groups of 5, each the program of 5 keys, with the same episodes."""
-    keys = jax.random.split(jax.random.key(4), 10)
+    """6, 12 and 18 keys all run groups of 6, in one program, with the same episodes, bit
+    for bit: the later groups run from the threads, two of the 18 keys' at once."""
+    keys = jax.random.split(jax.random.key(4), 18)
     compiled = sim._simulate_group_jit._cache_size()
-    five = sim.simulate_many(keys[:5], open_world(), CONFIG, max_steps=MAX_STEPS)
-    ten = sim.simulate_many(keys, open_world(), CONFIG, max_steps=MAX_STEPS)
+    six = sim.simulate_many(keys[:6], open_world(), CONFIG, max_steps=MAX_STEPS)
+    twelve = sim.simulate_many(keys[6:], open_world(), CONFIG, max_steps=MAX_STEPS)
+    eighteen = sim.simulate_many(keys, open_world(), CONFIG, max_steps=MAX_STEPS)
     assert sim._simulate_group_jit._cache_size() == compiled + 1
-    assert ten.means.shape == (10, MAX_STEPS + 1, 3)
-    for a, b in zip(jax.tree.leaves(five), jax.tree.leaves(ten), strict=True):
-        np.testing.assert_array_equal(a, b[:5])
+    assert eighteen.means.shape == (18, MAX_STEPS + 1, 3)
+    for a, b, c in zip(*map(jax.tree.leaves, (six, twelve, eighteen)), strict=True):
+        np.testing.assert_array_equal(np.concatenate([a, b]), c)
     one = sim.simulate(keys[-1], open_world(), CONFIG, max_steps=MAX_STEPS)
-    for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(ten), strict=True):
+    for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(eighteen), strict=True):
         np.testing.assert_allclose(a, b[-1], rtol=1e-9, atol=1e-12)
 
 
