@@ -21,8 +21,14 @@ from jaxnav.status import Status
 
 # The rule's mechanics against oracles written here: the Reeds-Shepp cost-to-go and the
 # open-loop bound (tests/test_navigation.py checks the lattice and the expected updates).
+# 16 bounds a pass (the default is 64): on these worlds the search takes several passes,
+# as the default config's does on its thousands of candidates.
 CHANCE = PlannerConfig(
-    num_durations=16, cost_to_go="reeds-shepp", families=("words", "arc"), risk_updates=False
+    num_durations=16,
+    cost_to_go="reeds-shepp",
+    families=("words", "arc"),
+    risk_updates=False,
+    risk_chunk=16,
 )
 PAPER = dataclasses.replace(CHANCE, rule="paper")
 SEQUENTIAL = dataclasses.replace(CHANCE, rule="sequential")
@@ -72,7 +78,7 @@ def test_chance_picks_the_least_progress_within_budget_brute_force():
 
 
 # The search in progress order, 16 bounds a pass, and every candidate bounded in one pass.
-PASSES = dataclasses.replace(CHANCE, risk_chunk=16)
+PASSES = CHANCE
 FULL = dataclasses.replace(CHANCE, risk_chunk=None)
 
 

@@ -10,6 +10,7 @@ Everything on the reference side is NumPy written here, not jaxnav code.
 
 import dataclasses
 import functools
+import math
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
@@ -336,6 +337,31 @@ batched_bound = jax.jit(jax.vmap(_bound, in_axes=(None, 0, None)))
 disk_bounds = jax.jit(jax.vmap(risk.disk_bound))
 
 
+def test_the_public_bound_compiles_once_per_shape_and_refuses_bad_static_arguments():
+    """``risk.collision_bound`` is jitted: a second call of the same shapes compiles
+    nothing, its value is the core's under a jit of one's own, bit for bit, and bad static
+    arguments (unhashable ones too) are ValueErrors before anything is compiled."""
+    s = world([[1.5, 0.3]])
+    us = np.zeros((3, 7, 3))
+    us[..., 0], us[..., 2] = 1.0, 1 / 7  # straight ahead past the obstacle
+    first = risk.collision_bound(s.belief, us, DT, s)
+    core = jax.jit(risk.collision_bound_core)(s.belief, jnp.asarray(us), DT, s)
+    np.testing.assert_array_equal(np.asarray(first), np.asarray(core))
+    size = risk._collision_bound_jit._cache_size()
+    slower = risk.collision_bound(s.belief, us * [0.5, 1.0, 1.0], DT, s)
+    assert risk._collision_bound_jit._cache_size() == size
+    assert 0 < float(slower) < float(first) < 1
+    for bad, match in [
+        ({"substeps": [4]}, "substeps"),
+        ({"substeps": 2.5}, "substeps"),
+        ({"model": ["arc"]}, "model"),
+        ({"model": "exact"}, "model"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            risk.collision_bound(s.belief, us, DT, s, **bad)
+    assert risk._collision_bound_jit._cache_size() == size
+
+
 def with_noise(scenario, noise):
     return dataclasses.replace(scenario, noise_model=noise)
 
@@ -522,20 +548,30 @@ def test_bound_covers_the_nonlinear_heading_tail():
 def bivariate_entry(t, t_prev, r):
     """``P(g ≥ t, g' < t')`` for standard normals of correlation r, by quadrature of
     ``∫_{y < t'} φ(y) Φ̄((t − r y)/√(1 − r²)) dy`` (SciPy's adaptive quad, its own error
-    estimate ≤ 1e-13)."""
-    from scipy import integrate, stats
+    estimate ≤ 1e-13; the integrand in plain floats, ``Φ̄`` from ``math.erfc``)."""
+    from scipy import integrate
 
-    s = np.sqrt(1 - r * r)
-    value, err = integrate.quad(
-        lambda y: stats.norm.pdf(y) * stats.norm.sf((t - r * y) / s),
-        -np.inf,
-        t_prev,
-        epsabs=1e-15,
-        epsrel=1e-10,
-        limit=200,
-    )
+    scale = 1 / math.sqrt(2 * (1 - r * r))
+
+    def integrand(y):
+        return math.exp(-0.5 * y * y) * math.erfc((t - r * y) * scale)
+
+    value, err = integrate.quad(integrand, -np.inf, t_prev, epsabs=1e-15, epsrel=1e-10, limit=200)
+    value, err = value / (2 * math.sqrt(2 * math.pi)), err / (2 * math.sqrt(2 * math.pi))
     assert err <= 1e-13 + 1e-9 * value
     return value
+
+
+@functools.cache
+def entry_cases():
+    """300 random ``(t, t', r)`` with correlations from 0.3 to 1 − 1e-6, and their exact
+    probabilities (:func:`bivariate_entry`), shared by both dtypes' tests."""
+    rng = np.random.default_rng(4)
+    t_prev = rng.uniform(0.05, 5.0, 300)
+    t = t_prev + rng.normal(0, 0.3, 300)
+    r = 1 - 10.0 ** rng.uniform(-6, np.log10(0.7), 300)
+    exact = np.array([bivariate_entry(*a) for a in zip(t, t_prev, r, strict=True)])
+    return t, t_prev, r, exact
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
@@ -544,14 +580,10 @@ def test_entry_bound_dominates_the_bivariate_normal(dtype):
     previous one is ≥ the exact probability (quadrature) for correlations from 0.3 to
     1 − 1e-6, and near it where windows are alike: within 1.1× once r ≥ 0.99 and the
     thresholds are 1 to 4 apart by at most 0.2; ``Φ̄(t)`` (Boole's) where it does not apply."""
-    rng = np.random.default_rng(4)
-    t_prev = rng.uniform(0.05, 5.0, 300)
-    t = t_prev + rng.normal(0, 0.3, 300)
-    r = 1 - 10.0 ** rng.uniform(-6, np.log10(0.7), 300)
+    t, t_prev, r, exact = entry_cases()
     got = np.asarray(
         jax.jit(risk._entry_bound)(*(jnp.asarray(a, dtype) for a in (t, t_prev, r))), float
     )
-    exact = np.array([bivariate_entry(*a) for a in zip(t, t_prev, r, strict=True)])
     slack = 1e-12 if dtype == np.float64 else 1e-6 * np.maximum(exact, 1e-30) + 1e-12
     assert np.all(got >= exact - slack), np.flatnonzero(got < exact - slack)
     assert np.all(got <= stats_sf(t) * (1 + 1e-5) + 1e-30)

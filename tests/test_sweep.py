@@ -430,7 +430,8 @@ def test_cli_workers_and_scheduler_give_the_in_process_file(
     monkeypatch.setitem(sweep.VARIANTS, "tiny", TINY["tiny"])
     assert _cli_sweep(tmp_path / "a", "--scheduler", dask_client.scheduler.address) == 0
     assert (tmp_path / "a" / sweep.EPISODES).read_bytes() == data
-    assert _cli_sweep(tmp_path / "b", "--workers", "2") == 0
+    # a local cluster of its own (one worker: the two-worker cluster is the tests' above)
+    assert _cli_sweep(tmp_path / "b", "--workers", "1") == 0
     assert (tmp_path / "b" / sweep.EPISODES).read_bytes() == data
 
 

@@ -162,7 +162,7 @@ def _first_step_bound(b: Belief, us, scenario: Scenario, config: PlannerConfig, 
     the next decision), with ``substeps`` windows. Its windows start from ``b``; the
     step-end belief is not used, ``b`` stands in for it."""
     end = jax.tree.map(lambda a: a[None], b)
-    return risk_lib.collision_bound(
+    return risk_lib.collision_bound_core(
         b, us[:1], config.dt, scenario, config.model, substeps, beliefs=end
     )
 

@@ -359,7 +359,7 @@ def refine_path(
     >>> p = rs.shortest(s.start, s.goal, s.turning_radius)  # grazes the obstacle at step 2
     >>> p = rs.Path(jnp.pad(p.steer, (0, 1)), jnp.pad(p.lengths, (0, 1)), p.word)
     >>> c = PlannerConfig(rule="paper")
-    >>> before = scoring.score_path(s.belief, p.steer, p.lengths, s, c)
+    >>> before = jax.jit(scoring.score_path)(s.belief, p.steer, p.lengths, s, c)
     >>> out = jax.jit(refine_path)(s.belief, s, p, c)
     >>> bool(out.accepted), round(float(before.margin), 2), round(float(out.scores.margin), 1)
     (True, 1.06, 2.4)

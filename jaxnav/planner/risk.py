@@ -23,7 +23,7 @@ from jaxnav import belief as belief_lib
 from jaxnav import dynamics, geometry
 from jaxnav.belief import Belief
 
-__all__ = ["SUBSTEPS", "collision_bound", "disk_bound", "window_beliefs"]
+__all__ = ["SUBSTEPS", "collision_bound", "collision_bound_core", "disk_bound", "window_beliefs"]
 
 SUBSTEPS = 4
 """Default windows per step (:func:`collision_bound`)."""
@@ -293,19 +293,39 @@ def collision_bound(
         beliefs: the N predicted step-end beliefs of ``us`` if already computed
             (:func:`jaxnav.belief.rollout`), else they are computed here.
 
+    Jit-compiled once per shape, ``model`` and ``substeps`` (and usable inside a jit of your
+    own); :func:`collision_bound_core` is the same without the checks before tracing or the jit.
+
     Returns:
         A probability in [0, 1] (the dtype of ``b.mean``); 0 without obstacles.
 
     Raises:
-        ValueError: ``b`` is no single Belief, ``us`` is not (N, P, 3), or ``substeps`` is
-            not an int >= 1 (checked while tracing, so also under jit).
+        ValueError: ``b`` is no single Belief, ``us`` is not (N, P, 3), ``substeps`` is
+            not an int >= 1, or ``model`` is unknown (before compiling).
 
     >>> import jax.numpy as jnp, jaxnav
     >>> s = jaxnav.scenarios.load("paper-fig4a")
-    >>> d = jaxnav.plan(s.belief, s, jaxnav.PlannerConfig(num_durations=64))
+    >>> d = jaxnav.plan(s.belief, s, jaxnav.PlannerConfig(num_durations=32))
     >>> 0.0 <= float(collision_bound(s.belief, d.controls, 1.0, s)) <= 1.0
     True
     """
+    _check_shapes(b, us, substeps)
+    dynamics.check_model(model)
+    b = Belief(jnp.asarray(b.mean), jnp.asarray(b.cov))
+    return _collision_bound_jit(b, jnp.asarray(us), dt, scenario, model, substeps, beliefs)
+
+
+def collision_bound_core(
+    b: Belief,
+    us: Float[Array, "N P 3"],
+    dt,
+    scenario,
+    model: str = "arc",
+    substeps: int = SUBSTEPS,
+    beliefs: Belief | None = None,
+) -> Float[Array, ""]:
+    """:func:`collision_bound` without its validation before tracing or its jit (for use
+    inside traced code; the shapes and ``substeps`` are still checked while tracing)."""
     _check_shapes(b, us, substeps)
     dtype = jnp.asarray(b.mean).dtype
     us = jnp.asarray(us, dtype)
@@ -401,3 +421,6 @@ def _mover_pairs(bs: Belief, reach, n: int, k: int, dt, scenario, after=0.0):
     dx = means[..., 0] - bs.mean[:, 0:1]
     dy = means[..., 1] - bs.mean[:, 1:2]
     return _pair_bound(dx, dy, *parts, rho)
+
+
+_collision_bound_jit = jax.jit(collision_bound_core, static_argnames=("model", "substeps"))

@@ -136,9 +136,17 @@ def horizon_risk(
                 scenario.noise_model,
                 R=scenario.sensor_cov,
             )
-    return risk_lib.collision_bound(
+    return risk_lib.collision_bound_core(
         b, us, config.dt, scenario, config.model, config.risk_substeps, beliefs=bs
     )
+
+
+def _require_table(config: PlannerConfig, table) -> None:
+    """A ValueError when ``config``'s progress needs the cost-to-go table and there is none."""
+    if lattice_progress(config) and table is None:
+        raise ValueError(
+            'cost_to_go="lattice" needs the cost-to-go table (jaxnav.planner.resolve_table)'
+        )
 
 
 def progress(length, end, scenario: Scenario, config: PlannerConfig, table=None):
@@ -150,11 +158,8 @@ def progress(length, end, scenario: Scenario, config: PlannerConfig, table=None)
     """
     horizon_time = config.horizon * config.dt
     driven = jnp.minimum(length / scenario.v_max, horizon_time)
+    _require_table(config, table)
     if lattice_progress(config):
-        if table is None:
-            raise ValueError(
-                'cost_to_go="lattice" needs the cost-to-go table (jaxnav.planner.resolve_table)'
-            )
         return driven + ctg.lookup(table, end)
     rest = rs.distance(end, scenario.goal, scenario.turning_radius)
     return driven + rest / scenario.v_max
@@ -208,6 +213,8 @@ def score_controls(
 ) -> Scores:
     """:func:`score_path` of a path already turned into its controls ``us`` (its length
     ``length``)."""
+    if with_risk:
+        _require_table(config, table)  # before any work
     params = reward_params(scenario, config.k_sigma)
     bs, updated = _predicted(b, us, scenario, config, with_risk)
     value = reward_lib.reward(bs.mean, bs.cov, params, config.ellipse)
