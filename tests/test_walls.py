@@ -27,6 +27,14 @@ def dense(segment, n=DENSE):
     return a + t * (b - a)
 
 
+def segment_distance(points, segment):
+    """Distance of each point (K, 2) to ``segment`` (x0, y0, x1, y1), in closed form (the
+    nearest point of the segment's line, clipped to its ends)."""
+    a, b = np.asarray(segment[:2], float), np.asarray(segment[2:], float)
+    t = np.clip((points - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * (b - a)), axis=1)
+
+
 def star_polygon(rng, centre, vertices):
     """A random simple polygon: vertices at sorted angles and random radii round ``centre``."""
     angles = np.sort(rng.uniform(0, 2 * np.pi, vertices))
@@ -93,16 +101,7 @@ def test_inside_polygons_agrees_with_matplotlib():
     for k, polygon in enumerate(polygons):
         want = MplPath(polygon).contains_points(points)
         edges = np.concatenate([polygon, np.roll(polygon, -1, 0)], axis=1)
-        near_edge = (
-            np.min(
-                [
-                    np.linalg.norm(dense(e, 2001)[None] - points[:, None], axis=-1).min(1)
-                    for e in edges
-                ],
-                axis=0,
-            )
-            < 1e-6
-        )
+        near_edge = np.min([segment_distance(points, e) for e in edges], axis=0) < 1e-6
         np.testing.assert_array_equal(got[~near_edge, k], want[~near_edge])
         assert 100 < want.sum() < 3900  # both answers occur
 
