@@ -3,6 +3,7 @@ expected updates of the collision bound, WAIT, and closed-loop success with bino
 """
 
 import dataclasses
+import logging
 import math
 
 import jax
@@ -179,9 +180,11 @@ def test_the_lattice_family_without_a_table_is_refused():
         cand.generate(jnp.zeros(3), jnp.array([2.0, 1.0, 0.0]), 1.0, 1.0, 4, 0.25, ("lattice",))
 
 
-def test_scoring_without_the_table_it_needs_is_refused():
+def test_scoring_without_the_table_it_needs_is_refused_before_any_work(caplog):
     s = jaxnav.scenarios.load("paper-fig5")
     path = jaxnav.reeds_shepp.shortest(s.start, s.goal, 1.0)
     steer, lengths = jnp.pad(path.steer, (0, 1)), jnp.pad(path.lengths, (0, 1))
-    with pytest.raises(ValueError, match="needs the cost-to-go table"):
+    refused = pytest.raises(ValueError, match="needs the cost-to-go table")
+    with jax.log_compiles(), caplog.at_level(logging.WARNING), refused:
         scoring.score_path(s.belief, steer, lengths, s, SMALL)
+    assert not [r for r in caplog.records if r.getMessage().startswith("Compiling")]

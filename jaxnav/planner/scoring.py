@@ -179,6 +179,8 @@ def score_path(
     ``with_risk=False`` (static) leaves ``risk`` and ``progress`` at 0 (the reward rules
     select without them); ``table`` is the cost-to-go of ``progress`` (``cost_to_go="lattice"``).
     """
+    if with_risk:
+        _require_table(config, table)  # before any work
     us = path_controls(steer, lengths, scenario, config)
     return score_controls(b, us, jnp.sum(jnp.abs(lengths)), scenario, config, with_risk, table)
 
