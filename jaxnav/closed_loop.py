@@ -488,27 +488,31 @@ Algorithm 1 (1,024 candidates) 1,626 against 1,016. The episodes are the same, b
 bit."""
 
 
-def _simulate_groups(keys, *args) -> Episode:
+def _simulate_groups(keys, *args) -> tuple[Episode, ...]:
     """:func:`_simulate_group_jit` over ``keys`` in groups of :func:`_group_size`, up to
-    :data:`GROUP_THREADS` at once, the episodes concatenated in key order."""
-    n = keys.shape[0]
-    size = _group_size(n)
-    groups = -(-n // size)
-    padded = jnp.concatenate([keys, jnp.repeat(keys[-1:], groups * size - n, axis=0)])
+    :data:`GROUP_THREADS` at once: the groups' episodes, in key order."""
+    split = _key_groups(keys, _group_size(keys.shape[0]))
 
     def group(g: int) -> Episode:
-        return _simulate_group_jit(jax.lax.dynamic_slice_in_dim(padded, g * size, size), *args)
+        return _simulate_group_jit(split[g], *args)
 
     def done(g: int) -> Episode:
         return jax.block_until_ready(group(g))
 
-    if any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves((padded, args))):
-        parts = [group(g) for g in range(groups)]  # in a caller's trace (thread-local)
-    else:
-        first = done(0)  # compiles, once rather than in each thread at the same time
-        with ThreadPoolExecutor(GROUP_THREADS) as pool:
-            parts = [first, *pool.map(done, range(1, groups))]
-    return jax.tree.map(lambda *a: jnp.concatenate(a)[:n], *parts)
+    if any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves((split, args))):
+        return tuple(group(g) for g in range(len(split)))  # in a caller's trace (thread-local)
+    first = done(0)  # compiles, once rather than in each thread at the same time
+    with ThreadPoolExecutor(GROUP_THREADS) as pool:
+        return (first, *pool.map(done, range(1, len(split))))
+
+
+@functools.partial(jax.jit, static_argnames=("size",))
+def _key_groups(keys, size: int) -> tuple:
+    """``keys`` in groups of ``size``, the last padded with copies of the last key."""
+    n = keys.shape[0]
+    groups = -(-n // size)
+    padded = jnp.concatenate([keys, jnp.repeat(keys[-1:], groups * size - n, axis=0)])
+    return tuple(padded[g * size : (g + 1) * size] for g in range(groups))
 
 
 def _history_size(max_steps: int) -> int:
@@ -526,6 +530,22 @@ def _trim(episode: Episode, max_steps: int, axis: int) -> Episode:
     steps = [cut(a, max_steps) for a in episode[3:8]]
     movers = [cut(a, max_steps + 1) for a in episode[9:]]
     return Episode(*poses, *steps, episode.metrics, *movers)
+
+
+# The outputs are assembled by one small program per call shape rather than an operation
+# per leaf: a new shape compiled about 25 one-operation programs before (0.2 to 0.5 s).
+@functools.partial(jax.jit, static_argnames=("max_steps",))
+def _trimmed(episode: Episode, max_steps: int) -> Episode:
+    """:func:`simulate`'s episode: its histories cut to ``max_steps``."""
+    return _trim(episode, max_steps, axis=0)
+
+
+@functools.partial(jax.jit, static_argnames=("n", "max_steps"))
+def _joined(parts: tuple[Episode, ...], n: int, max_steps: int) -> Episode:
+    """:func:`simulate_many`'s episodes: the groups' in key order, the first ``n`` (the
+    last group's padding dropped), their histories cut to ``max_steps``."""
+    joined = jax.tree.map(lambda *a: jnp.concatenate(a)[:n], *parts)
+    return _trim(joined, max_steps, axis=1)
 
 
 def _check_keys(key, batched: bool) -> None:
@@ -615,7 +635,7 @@ def simulate(
     table = _table(scenario, config, table)
     history = _history_size(max_steps)
     args = (key, scenario.traced(), config, max_steps, stop_on_infeasible, table, history)
-    return _trim(_simulate_jit(*args), max_steps, axis=0)
+    return _trimmed(_simulate_jit(*args), max_steps)
 
 
 def simulate_many(
@@ -651,4 +671,4 @@ def simulate_many(
     table = _table(scenario, config, table)
     history = _history_size(max_steps)
     args = (scenario.traced(), config, max_steps, stop_on_infeasible, table, history)
-    return _trim(_simulate_groups(keys, *args), max_steps, axis=1)
+    return _joined(_simulate_groups(keys, *args), keys.shape[0], max_steps)

@@ -112,11 +112,14 @@ def padded(points, radii=None, count=PADDED_OBSTACLES, offset=(0.0, 0.0)):
     return np.concatenate([points, far]), np.concatenate([radii, np.zeros(len(far))])
 
 
-def pad(s, count=PADDED_OBSTACLES):
+def pad(s, count=PADDED_OBSTACLES, *, keep_map=False):
     """Scenario ``s`` with far-away obstacles appended up to ``count``, under one name.
 
     The name and bounds are static (pytree metadata) in a Scenario: ``plan`` compiles anew
     for each distinct name, so every padded world gets make_scenario's default ones.
+    ``keep_map``: keep them instead, for a world whose bounds are its cost-to-go lattice's
+    extent (the padding lies outside it: the same table, whose ``key`` alone differs).
+    Worlds of the same shapes then share the persistent cache's program, not jit's.
     """
     import dataclasses
 
@@ -128,8 +131,8 @@ def pad(s, count=PADDED_OBSTACLES):
         s,
         obstacles=jnp.asarray(points, dtype),
         obstacle_radii=jnp.asarray(radii, dtype),
-        name="scenario",
-        bounds=None,
+        name=s.name if keep_map else "scenario",
+        bounds=s.bounds if keep_map else None,
     )
 
 

@@ -1,5 +1,7 @@
 """Closed loop: determinism, consistent metrics, termination, and vmap over keys."""
 
+import logging
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -67,6 +69,22 @@ def test_a_shorter_step_limit_reuses_the_program_and_cuts_the_same_episode(batch
     np.testing.assert_array_equal(cut.metrics.steps, k)
     np.testing.assert_array_equal(cut.means, batch.means[:, : k + 1])
     np.testing.assert_array_equal(cut.controls, batch.controls[:, :k])
+
+
+def test_a_repeated_call_compiles_nothing_and_a_new_step_limit_one_small_program(batch, caplog):
+    """The episodes are assembled by one program per call shape, not an operation per leaf
+    of the episode: the batch's call again compiles nothing; a new step limit compiles that
+    program alone (the group's program is the batch's: the limit is traced)."""
+
+    def compiled(max_steps):
+        caplog.clear()
+        with jax.log_compiles(), caplog.at_level(logging.WARNING):
+            sim.simulate_many(KEYS, open_world(), CONFIG, max_steps=max_steps)
+        return [r.getMessage() for r in caplog.records if r.getMessage().startswith("Compiling")]
+
+    assert compiled(MAX_STEPS) == []
+    new = compiled(MAX_STEPS + 1)  # a limit no other test here uses (the same history size)
+    assert len(new) == 1 and "_joined" in new[0], new
 
 
 def test_key_counts_with_the_same_group_size_share_one_program():

@@ -29,8 +29,11 @@ def _open(goal=(0.0, 0.0, 0.0), obstacles=(), vehicle_radius=0.1):
     )  # fmt: skip
 
 
+_lookup_many = jax.jit(jax.vmap(ctg.lookup, in_axes=(None, 0)))
+
+
 def _values(table, poses):
-    return np.asarray(jax.vmap(lambda p: ctg.lookup(table, p))(jnp.asarray(poses)))
+    return np.asarray(_lookup_many(table, jnp.asarray(poses)))
 
 
 @pytest.fixture(scope="module")

@@ -201,20 +201,25 @@ def test_vmap_over_keys_equals_single_runs(batch):
             np.testing.assert_allclose(a, b[i], rtol=1e-9, atol=1e-12)
 
 
-def _first_step_draws(ep, s: scenarios.Scenario, model: str):
-    """The actuator error w and the sensor error v of an episode's first step, recovered
-    from its true poses and beliefs (Gauss-Newton on the step; the EKF update inverted)."""
-    pieces = ep.controls[0]
-    x0, x1 = ep.true_poses[0], ep.true_poses[1]
-    gains = dynamics.noise_gains(pieces, s.noise_model)
+@jax.jit
+def _actuator_draw(x0, x1, pieces, gains):
+    """The velocity error w that moves ``x0`` to ``x1`` under ``pieces`` (Gauss-Newton)."""
 
     def moved(w):
         return dynamics.step(x0, pieces.at[:, :2].add(gains * w[None, :]), 1.0)
 
     w = jnp.zeros(2)
     for _ in range(8):
-        jac = jax.jacfwd(moved)(w)
-        w = w - jnp.linalg.lstsq(jac, moved(w) - x1)[0]
+        w = w - jnp.linalg.lstsq(jax.jacfwd(moved)(w), moved(w) - x1)[0]
+    return w
+
+
+def _first_step_draws(ep, s: scenarios.Scenario, model: str):
+    """The actuator error w and the sensor error v of an episode's first step, recovered
+    from its true poses and beliefs (Gauss-Newton on the step; the EKF update inverted)."""
+    pieces = ep.controls[0]
+    x0, x1 = ep.true_poses[0], ep.true_poses[1]
+    w = _actuator_draw(x0, x1, pieces, dynamics.noise_gains(pieces, s.noise_model))
     prior = belief_lib.predict(s.belief, pieces, 1.0, s.Q, model, s.noise_model)
     gain_inv = (prior.cov + s.R) @ jnp.linalg.inv(prior.cov)
     z = prior.mean + gain_inv @ (ep.means[1] - prior.mean)

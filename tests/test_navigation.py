@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import padded, uniform_world
+from helpers import pad, padded, uniform_world
 
 import jaxnav
 from jaxnav import costtogo as ctg
@@ -84,7 +84,7 @@ def test_chance_progress_is_the_table_not_reeds_shepp(detour):
     s, table = detour
     cs, sc = planner.evaluate(s.belief, s, SMALL, table=table)
     length = jnp.sum(jnp.abs(cs.path.lengths), axis=1)
-    rest = jax.vmap(lambda p: ctg.lookup(table, p))(sc.beliefs.mean[:, -1])
+    rest = jax.jit(jax.vmap(ctg.lookup, in_axes=(None, 0)))(table, sc.beliefs.mean[:, -1])
     want = np.asarray(jnp.minimum(length / s.v_max, 3.0) + rest)
     finite = np.isfinite(want)
     np.testing.assert_allclose(np.asarray(sc.progress)[finite], want[finite], rtol=1e-9)
@@ -166,8 +166,10 @@ def test_wait_when_nothing_moving_is_within_budget_but_standing_still_is():
 def test_default_planner_reaches_goals_the_reeds_shepp_optimum_cannot(name):
     """8 fixed seeds at the default config. Bands: with a true success rate >= 0.95, 6 or
     fewer goals of 8 has probability < 0.6 %; with a collision rate <= 0.01, 2 or more
-    collisions of 8 has probability < 0.3 %."""
-    s = jaxnav.scenarios.load(name)
+    collisions of 8 has probability < 0.3 %. The worlds are padded to the suite's obstacle
+    count, far outside their maps (the same episodes, bit for bit, measured on all three),
+    so that wall-detour and reverse-bay, of the same lattice shape, compile one program."""
+    s = pad(jaxnav.scenarios.load(name), keep_map=True)
     keys = jax.random.split(jax.random.key(20261216), 8)
     eps = jaxnav.simulate_many(keys, s, PlannerConfig(), max_steps=40)
     outcome = np.asarray(eps.metrics.outcome)

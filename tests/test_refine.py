@@ -36,10 +36,11 @@ def world(obstacles, start=(0.0, 0.0, 0.0), goal=(4.0, 1.5, 0.0), sigma=0.1):
     return pad(uniform_world(obstacles, start=start, goal=goal, sigma=sigma))
 
 
+_obstacle_margin = jax.jit(reward_lib.obstacle_margin)
+
+
 def margin(s, d):
-    return float(
-        reward_lib.obstacle_margin(d.beliefs.mean, d.beliefs.cov, scoring.reward_params(s, 1.0))
-    )
+    return float(_obstacle_margin(d.beliefs.mean, d.beliefs.cov, scoring.reward_params(s, 1.0)))
 
 
 def terminal(s, path):

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import FAR, PADDED_OBSTACLES
 
 import jaxnav
 from jaxnav import planner, scenarios
@@ -24,8 +25,8 @@ from jaxnav.belief import Belief
 from jaxnav.planner import risk
 
 DT = 1.0
-M_OBS = 38  # obstacles of every world in the Monte Carlo tests (paper-fig4's count; padded)
-FAR = 1e3  # padding points lie at (FAR, -FAR): never reached
+M_OBS = PADDED_OBSTACLES  # every world padded to this: test_chance's count, so programs are shared
+POINTS = 38  # most real obstacles of a random world, and the points of a wall (paper-fig4's count)
 PER_STEP = 32  # checked instants per step in the Monte Carlo
 N_MC = 5000
 BATCH = 4  # candidates per world
@@ -268,7 +269,7 @@ def random_world(rng):
     heading = rng.uniform(-np.pi, np.pi)
     dist = rng.uniform(2.0, 4.0)
     goal = np.array([dist * np.cos(heading), dist * np.sin(heading), rng.uniform(-np.pi, np.pi)])
-    m = int(rng.integers(5, M_OBS + 1))
+    m = int(rng.integers(5, POINTS + 1))
     t = rng.uniform(0.2, 0.9, m)
     points = t[:, None] * goal[None, :2] + rng.normal(0, 0.8, (m, 2))
     points = points[np.linalg.norm(points, axis=1) > 0.8]
@@ -817,7 +818,7 @@ def test_disk_bound_point_mass_outside_is_zero(dtype):
 # 3: a wall crossed between step ends
 
 
-WALL = np.stack([np.full(M_OBS, 0.5), np.linspace(-0.925, 0.925, M_OBS)], axis=1)
+WALL = np.stack([np.full(POINTS, 0.5), np.linspace(-0.925, 0.925, POINTS)], axis=1)
 
 
 def test_wall_crossed_within_a_step_is_seen():
@@ -973,7 +974,9 @@ def test_certain_collision_gives_one():
     got = float(single_bound(s.belief, us, s))
     assert 0.999 <= got <= 1.0
     crowd = world(
-        np.stack([np.linspace(0, 3, M_OBS), np.full(M_OBS, 0.05)], 1), std=0.05, vehicle_radius=0.1
+        np.stack([np.linspace(0, 3, POINTS), np.full(POINTS, 0.05)], 1),
+        std=0.05,
+        vehicle_radius=0.1,
     )
     assert float(single_bound(crowd.belief, us, crowd)) == 1.0
 
