@@ -1,6 +1,6 @@
 """The ``jaxnav`` command: ``demo``, ``run``, ``sweep`` and ``bench``.
 
-    jaxnav demo [--out DIR]                     the paper's Fig. 4 scenarios, one figure
+    jaxnav demo [--out DIR]                     Fig. 4 of the paper and a detour, one figure
     jaxnav run SCENARIO [--sigma S] [--seed K]  one episode: figure (and GIF), metrics
     jaxnav sweep [--out DIR] [...]              an uncertainty sweep (resumable; --workers N
                                                 or --scheduler ADDRESS run it on Dask)
@@ -108,7 +108,8 @@ def _first_decision(s, config):
 
 
 def demo(args) -> None:
-    """The paper's Fig. 4 scenarios end to end, one figure (``OUT/demo.png``)."""
+    """The paper's Fig. 4 scenarios and a detour (:data:`DEMO_RUNS`) end to end, one figure
+    (``OUT/demo.png``)."""
     import jaxnav
     from jaxnav import plotting
 
@@ -224,11 +225,11 @@ def parser() -> argparse.ArgumentParser:
     top = _Parser(prog="jaxnav", description="Belief-space decision making for a car-like vehicle.")
     commands = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = commands.add_parser("demo", help="the paper's Fig. 4 scenarios end to end, one figure")
+    p = commands.add_parser("demo", help="Fig. 4 of the paper and a detour end to end, one figure")
     p.description = (
-        "Run one closed-loop episode of paper-fig4a (all std 0.1) and paper-fig4b (all std "
-        "0.2) with the default planner (or --variant), print their metrics and write "
-        "OUT/demo.png."
+        "Run one closed-loop episode of paper-fig4a (all std 0.1), paper-fig4b (all std "
+        "0.2) and wall-detour (all std 0.1) with the default planner (or --variant), print "
+        "their metrics and write OUT/demo.png."
     )
     p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures)")
     p.add_argument("--seed", type=_count(0), default=0, help="PRNG seed of the episodes (0)")
