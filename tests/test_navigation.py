@@ -166,10 +166,12 @@ def test_wait_when_nothing_moving_is_within_budget_but_standing_still_is():
 def test_default_planner_reaches_goals_the_reeds_shepp_optimum_cannot(name):
     """8 fixed seeds at the default config. Bands: with a true success rate >= 0.95, 6 or
     fewer goals of 8 has probability < 0.6 %; with a collision rate <= 0.01, 2 or more
-    collisions of 8 has probability < 0.3 %. The worlds are padded to the suite's obstacle
-    count, far outside their maps (the same episodes, bit for bit, measured on all three),
-    so that wall-detour and reverse-bay, of the same lattice shape, compile one program."""
-    s = pad(jaxnav.scenarios.load(name), keep_map=True)
+    collisions of 8 has probability < 0.3 %. The worlds of point obstacles are padded to
+    the suite's count, far outside their maps (the same episodes, bit for bit, measured),
+    so that wall-detour and reverse-bay, of the same lattice shape, compile one program
+    (the room has none: padding would only add work to its own)."""
+    s = jaxnav.scenarios.load(name)
+    s = pad(s, keep_map=True) if s.obstacles.shape[0] else s
     keys = jax.random.split(jax.random.key(20261216), 8)
     eps = jaxnav.simulate_many(keys, s, PlannerConfig(), max_steps=40)
     outcome = np.asarray(eps.metrics.outcome)
