@@ -119,7 +119,7 @@ def pad(s, count=PADDED_OBSTACLES, *, keep_map=False):
     for each distinct name, so every padded world gets make_scenario's default ones.
     ``keep_map``: keep them instead, for a world whose bounds are its cost-to-go lattice's
     extent (the padding lies outside it: the same table, whose ``key`` alone differs).
-    Worlds of the same shapes then share the persistent cache's program, not jit's.
+    Worlds of the same shapes then share one compiled program.
     """
     import dataclasses
 
