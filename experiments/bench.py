@@ -130,6 +130,66 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
         f"{t_c:.1f} s (run {t_r:.2f} s)",
         ratio="target ≤ 8 s",
     )
+    _bench_suite_flags(repeats)
+
+
+_CHILD_PLAN = """
+import json, statistics, time, jax, jax.numpy as jnp, jaxnav
+from jaxnav import planner
+s = jaxnav.scenarios.load("paper-fig4a").astype(jnp.float32)
+args = planner.decision._boundary(s.belief, s, jaxnav.PlannerConfig())
+t0 = time.perf_counter()
+plan = planner.decision._plan_jit.lower(*args).compile()
+compile_s = time.perf_counter() - t0
+times = []
+for _ in range({repeats}):
+    t0 = time.perf_counter()
+    jax.block_until_ready(plan(*args))
+    times.append(time.perf_counter() - t0)
+print(json.dumps([compile_s, statistics.median(times)]))
+"""
+
+
+def _bench_suite_flags(repeats: int, pairs: int = 2) -> None:
+    """The default ``plan``'s compile and run time with the test suite's XLA flags
+    (``tests/xla_flags.py``) against XLA's defaults, each in fresh processes with no
+    compilation cache, alternating (the faster of ``pairs`` runs each)."""
+    import json
+    import subprocess
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+    from xla_flags import with_suite_flags
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    env["JAXNAV_CACHE_DIR"] = "off"
+    default = env.get("XLA_FLAGS", "")
+    runs: dict[str, list[list[float]]] = {default: [], with_suite_flags(default): []}
+    script = _CHILD_PLAN.format(repeats=repeats + 10)
+    for _ in range(pairs):
+        for flags, got in runs.items():
+            out = subprocess.run(
+                [sys.executable, "-c", script],
+                env={**env, "XLA_FLAGS": flags},
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            got.append(json.loads(out.stdout.splitlines()[-1]))
+    (c_base, r_base), (c_suite, r_suite) = (
+        (min(c for c, _ in got), min(r for _, r in got)) for got in runs.values()
+    )
+    print(
+        f"plan with the suite's XLA flags: compile {c_suite:.2f} s, run {r_suite * 1e3:.1f} ms;"
+        f" XLA's defaults: {c_base:.2f} s, {r_base * 1e3:.1f} ms"
+    )
+    report(
+        "compile",
+        "default `plan` with the test suite's XLA flags (`tests/xla_flags.py`), float32",
+        f"{c_suite:.1f} s (run {r_suite * 1e3:.1f} ms)",
+        f"XLA's defaults: {c_base:.1f} s (run {r_base * 1e3:.1f} ms)",
+        f"compiles {c_base / c_suite:.2f}× as fast, runs {r_suite / r_base:.2f}× as long",
+    )
 
 
 SECTIONS["compile"] = bench_compile

@@ -1,5 +1,5 @@
-"""Test-wide settings: JAX with float64 available and no silent rank promotion (as diffrax);
-hypothesis profiles.
+"""Test-wide settings: the XLA flags of ``xla_flags.py``, JAX with float64 available and no
+silent rank promotion (as diffrax), a persistent compilation cache, and hypothesis profiles.
 
 Hypothesis profile, chosen with the environment variable ``HYPOTHESIS_PROFILE``:
 
@@ -15,19 +15,15 @@ import tempfile
 
 import pytest
 from hypothesis import settings
+from xla_flags import with_suite_flags
 
-# XLA:CPU's new fusion emitters take about 40 % of the compile time of a plan or simulate
-# program, and the suite is mostly compilation: the classic emitters give the same results
-# (100 leaves of plan and simulate outputs compared: identical, one float64 leaf off by
-# 1e-18). jaxnav does not choose them for its users: a batched reward-rule simulate runs
-# 3x slower with them (experiments/bench.py simulate). Set before JAX starts its backend;
-# the environment carries it to the suite's subprocesses (CLI, notebooks, Dask workers),
-# whose programs then match the persistent cache's. A flag the caller set is kept.
-_EMITTERS = "--xla_cpu_use_fusion_emitters"
-if _EMITTERS not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_EMITTERS}=false".strip()
+# XLA:CPU flags that compile faster with the same results (tests/xla_flags.py says which and
+# why). Set before JAX starts its backend; the environment carries them to the suite's
+# subprocesses (CLI, notebooks, Dask workers), whose programs then match the persistent
+# cache's. A flag the caller set is kept.
+os.environ["XLA_FLAGS"] = with_suite_flags(os.environ.get("XLA_FLAGS", ""))
 
-import jax  # noqa: E402
+import jax  # after XLA_FLAGS, which JAX reads when its backend starts
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
