@@ -1,16 +1,17 @@
 """The XLA:CPU flags the test suite compiles with: ``tests/conftest.py`` sets them, and
 ``experiments/bench.py compile`` times a default ``plan`` with and without them.
 
-The suite is mostly compilation, and both flags make XLA:CPU compile faster with results the
-same bit for bit; jaxnav does not set them for its users, whose programs run more than they
-compile:
+The suite is mostly compilation, and both flags make XLA:CPU compile faster with the same
+results; jaxnav does not set them for its users, whose programs run more than they compile:
 
 * ``--xla_cpu_use_fusion_emitters=false``: the classic emitters. The new fusion emitters
   take about 40 % of a plan or simulate program's compile time; the classic ones run a
-  batched reward-rule simulate 3 times slower.
+  batched reward-rule simulate 3 times slower (100 leaves of plan and simulate outputs
+  compared: identical but one float64 leaf, off by 1e-18).
 * ``--xla_backend_extra_options=xla_cpu_disable_loop_unrolling``: kernels' loops are not
-  unrolled, so LLVM has less code to optimise (``tests/test_navigation.py`` and
-  ``tests/test_chance.py`` with cold caches, four alternating pairs: 14 % less wall time).
+  unrolled, so LLVM has less code to optimise; the results are the same bit for bit
+  (``tests/test_navigation.py`` and ``tests/test_chance.py`` with cold caches, four
+  alternating pairs: 14 % less wall time).
 """
 
 from __future__ import annotations
