@@ -134,7 +134,9 @@ def bench_compile(poses: int = 1024, max_steps: int = 30, repeats: int = 5) -> N
 
 
 _CHILD_PLAN = """
-import json, statistics, time, jax, jax.numpy as jnp, jaxnav
+import json, statistics, time, jax, jax.numpy as jnp
+jax.config.update("jax_enable_x64", True)  # as in this process
+import jaxnav
 from jaxnav import planner
 s = jaxnav.scenarios.load("paper-fig4a").astype(jnp.float32)
 args = planner.decision._boundary(s.belief, s, jaxnav.PlannerConfig())
