@@ -163,10 +163,10 @@ def _bench_suite_flags(repeats: int, pairs: int = 2) -> None:
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
     from xla_flags import with_suite_flags
 
-    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    drop = ("JAX_COMPILATION_CACHE", "XLA_FLAGS")  # no cache; XLA's defaults, then the suite's
+    env = {k: v for k, v in os.environ.items() if not k.startswith(drop)}
     env["JAXNAV_CACHE_DIR"] = "off"
-    default = env.get("XLA_FLAGS", "")
-    runs: dict[str, list[list[float]]] = {default: [], with_suite_flags(default): []}
+    runs: dict[str, list[list[float]]] = {"": [], with_suite_flags(""): []}
     script = _CHILD_PLAN.format(repeats=repeats + 10)
     for _ in range(pairs):
         for flags, got in runs.items():
