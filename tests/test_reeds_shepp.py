@@ -144,6 +144,31 @@ def constructed():
 # the word table
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_plain_arithmetic_atan2_is_numpys_within_two_ulp(dtype):
+    """The solver's atan2 against NumPy's, on every octant, the axes, (0, 0) (defined as 0),
+    tiny and huge magnitudes and a scalar broadcast against an array, and its derivative
+    against the closed form. (XLA:CPU flushes subnormal results to 0: the error allowed is
+    at least the smallest normal number.)"""
+    from jaxnav.reeds_shepp._numerics import atan2
+
+    rng = np.random.default_rng(7)
+    mags = 10.0 ** rng.uniform(-30 if dtype == np.float32 else -200, 30, (2, 4000))
+    y, x = (rng.choice([-1, 1], (2, 4000)) * mags).astype(dtype)
+    axes = np.array([(0, 0), (0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (-1, -1)], dtype).T
+    y, x = np.concatenate([y, axes[0]]), np.concatenate([x, axes[1]])
+    for (a, b), want in (((y, x), np.arctan2(y, x)), ((y, 2), np.arctan2(y, dtype(2)))):
+        got = jax.jit(atan2)(a, b)
+        assert got.dtype == dtype and got.shape == y.shape
+        ulp = np.maximum(np.spacing(np.abs(want).astype(dtype)), np.finfo(dtype).tiny)
+        assert np.all(np.abs(np.asarray(got) - want) <= 2 * ulp)
+    got = atan2(axes[0], axes[1])
+    assert got[0] == 0 and got[3] == dtype(np.pi)  # (0, 0) and (0, -1)
+    yx = jnp.asarray([0.3, -1.2], dtype)
+    grad = jax.grad(lambda a: atan2(a[0], a[1]))(yx)
+    np.testing.assert_allclose(grad, np.array([-1.2, -0.3]) / (0.09 + 1.44), rtol=1e-6)
+
+
 def test_word_table():
     assert len(rs.WORDS) == rs.NUM_WORDS == 48 and len(set(rs.WORDS)) == 48
     assert len(rs.FAMILIES) == 9
