@@ -141,7 +141,7 @@ def constructed():
 
 
 # ---------------------------------------------------------------------------------------
-# the word table
+# the plain-arithmetic numerics
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
@@ -167,6 +167,10 @@ def test_plain_arithmetic_atan2_is_numpys_within_two_ulp(dtype):
     yx = jnp.asarray([0.3, -1.2], dtype)
     grad = jax.grad(lambda a: atan2(a[0], a[1]))(yx)
     np.testing.assert_allclose(grad, np.array([-1.2, -0.3]) / (0.09 + 1.44), rtol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------
+# the word table
 
 
 def test_word_table():
