@@ -1,6 +1,7 @@
 """Sweeps: rows as the closed loop computes them, durable and resumable, refusing others' files."""
 
 import concurrent.futures
+import contextlib
 import json
 import os
 import signal
@@ -393,6 +394,37 @@ def test_a_two_worker_dask_cluster_gives_the_in_process_file(reference, dask_cli
     assert len(pids) == 6 and len(set(pids)) == 2 and str(os.getpid()) not in pids
 
 
+def _cli_sweep(out, *engine):
+    args = ["sweep", "--out", str(out), "--scenarios", *SCENARIOS, "--variants", "tiny"]
+    args += ["--sigmas", "0.1", "0.3", "--seeds", "5", "--chunk", "2", "--max-steps", "8"]
+    return cli.main([*args, "--no-plots", "--quiet", *engine])
+
+
+def test_cli_workers_and_scheduler_give_the_in_process_file(
+    reference, dask_client, tmp_path, monkeypatch
+):
+    """Both engine options of ``jaxnav sweep``. ``--workers N`` asks ``local_cluster`` for
+    N workers; the spy answers with the fixture's cluster (whose workers have compiled the
+    tiny program already) instead of starting processes that would compile it again:
+    ``local_cluster`` itself is the fixture's, tested above."""
+    _, _, data = reference
+    monkeypatch.setitem(sweep.VARIANTS, "tiny", TINY["tiny"])
+    assert _cli_sweep(tmp_path / "a", "--scheduler", dask_client.scheduler.address) == 0
+    assert (tmp_path / "a" / sweep.EPISODES).read_bytes() == data
+    asked = []
+
+    @contextlib.contextmanager
+    def the_fixtures_cluster(workers):
+        asked.append(workers)
+        yield dask_client.cluster
+
+    monkeypatch.setattr(sweep._dask, "local_cluster", the_fixtures_cluster)
+    assert _cli_sweep(tmp_path / "b", "--workers", "3") == 0
+    assert asked == [3]
+    assert (tmp_path / "b" / sweep.EPISODES).read_bytes() == data
+    assert dask_client.status == "running"  # the CLI's own client closed, not the cluster
+
+
 def test_a_worker_killed_mid_chunk_loses_no_row(reference, dask_client, tmp_path):
     _, rows, data = reference
     marker = tmp_path / "killed"
@@ -415,24 +447,6 @@ def test_a_worker_killed_mid_chunk_loses_no_row(reference, dask_client, tmp_path
     dask_client.wait_for_workers(2, timeout=60)
     assert len(before - set(dask_client.run(os.getpid).values())) == 1  # ... and was replaced
     assert (out / sweep.EPISODES).read_bytes() == data
-
-
-def _cli_sweep(out, *engine):
-    args = ["sweep", "--out", str(out), "--scenarios", *SCENARIOS, "--variants", "tiny"]
-    args += ["--sigmas", "0.1", "0.3", "--seeds", "5", "--chunk", "2", "--max-steps", "8"]
-    return cli.main([*args, "--no-plots", "--quiet", *engine])
-
-
-def test_cli_workers_and_scheduler_give_the_in_process_file(
-    reference, dask_client, tmp_path, monkeypatch
-):
-    _, _, data = reference
-    monkeypatch.setitem(sweep.VARIANTS, "tiny", TINY["tiny"])
-    assert _cli_sweep(tmp_path / "a", "--scheduler", dask_client.scheduler.address) == 0
-    assert (tmp_path / "a" / sweep.EPISODES).read_bytes() == data
-    # a local cluster of its own (one worker: the two-worker cluster is the tests' above)
-    assert _cli_sweep(tmp_path / "b", "--workers", "1") == 0
-    assert (tmp_path / "b" / sweep.EPISODES).read_bytes() == data
 
 
 def test_a_scheduler_that_does_not_answer_is_one_error_line_within_seconds(
