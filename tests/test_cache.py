@@ -43,7 +43,10 @@ jax.jit(lambda x: jnp.sin(x) @ x.T)(jnp.ones((3, 3))).block_until_ready()
 
 
 def _run(env_changes):
-    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    """The script's output in a fresh process, with none of the caller's cache settings
+    (a developer's own ``JAXNAV_CACHE_DIR`` would otherwise decide where it writes)."""
+    ours = ("JAX_COMPILATION_CACHE", "JAXNAV_CACHE_DIR")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(ours)}
     env.update(env_changes, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
     done = subprocess.run(
         [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=120
