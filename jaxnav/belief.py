@@ -40,6 +40,7 @@ from jaxnav.dynamics import check_dt
 
 __all__ = [
     "Belief",
+    "check_belief",
     "check_controls",
     "check_covariance",
     "check_dt",
@@ -205,6 +206,30 @@ def check_controls(
     return arr
 
 
+def check_belief(mean: ArrayLike, cov: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a belief given by the user; return ``(mean, cov)`` as NumPy arrays.
+
+    ``mean`` must be a finite (3,) vector and ``cov`` a symmetric positive definite (3, 3)
+    matrix (:func:`check_covariance`). Plain NumPy on concrete values, building no JAX
+    array: the check of a public entry point that converts on its own.
+
+    Raises:
+        ValueError: naming ``mean`` or ``cov`` and what is wrong.
+
+    >>> check_belief([7.0, 13.0, 0.0], 0.01 * np.eye(3))[0].dtype
+    dtype('float64')
+    >>> check_belief([7.0, 13.0, 0.0], [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0, 0, 1.0]])
+    Traceback (most recent call last):
+    ...
+    ValueError: cov: not positive definite (Cholesky failed; min eigenvalue -1)
+    """
+    m = _concrete("mean", mean)
+    if m.shape != (3,):
+        raise ValueError(f"mean: expected shape (3,), got {m.shape}")
+    _finite("mean", m)
+    return m, check_covariance("cov", cov, 3)
+
+
 def make_belief(mean: ArrayLike, cov: ArrayLike, dtype=None) -> Belief:
     """Validated ``Belief`` from user input (the constructor for the boundary).
 
@@ -233,11 +258,7 @@ def make_belief(mean: ArrayLike, cov: ArrayLike, dtype=None) -> Belief:
     ...
     ValueError: mean: expected shape (3,), got (2,)
     """
-    m = _concrete("mean", mean)
-    if m.shape != (3,):
-        raise ValueError(f"mean: expected shape (3,), got {m.shape}")
-    _finite("mean", m)
-    c = check_covariance("cov", cov, 3)
+    m, c = check_belief(mean, cov)
     if dtype is None:
         arrays = all(isinstance(a, (np.ndarray, jax.Array)) for a in (mean, cov))
         floating = np.issubdtype(m.dtype, np.floating) and np.issubdtype(c.dtype, np.floating)

@@ -487,6 +487,33 @@ def test_validation_accepts_good_input():
     assert belief.make_belief([0, 0, 0], _GOOD3, dtype=jnp.float32).cov.dtype == jnp.float32
 
 
+@pytest.mark.parametrize(
+    "mean, cov",
+    [
+        (np.zeros(2), _GOOD3),
+        ([0.0, np.nan, 0.0], _GOOD3),
+        (np.zeros(3), np.eye(2)),
+        (np.zeros(3), np.triu(np.ones((3, 3)))),
+        (np.zeros(3), np.diag([1.0, -1.0, 1.0])),
+    ],
+    ids=["mean-shape", "mean-nan", "cov-shape", "cov-asymmetric", "cov-indefinite"],
+)
+def test_check_belief_refuses_what_make_belief_refuses_with_its_message(mean, cov):
+    with pytest.raises(ValueError) as made:
+        belief.make_belief(mean, cov)
+    with pytest.raises(ValueError) as checked:
+        belief.check_belief(mean, cov)
+    assert str(checked.value) == str(made.value)
+
+
+def test_check_belief_returns_the_values_as_numpy_in_their_own_dtype():
+    m, c = belief.check_belief(jnp.arange(3, dtype=jnp.float32), np.asarray(_GOOD3, np.float32))
+    assert type(m) is np.ndarray and type(c) is np.ndarray
+    assert m.dtype == c.dtype == np.float32
+    np.testing.assert_array_equal(m, [0, 1, 2])
+    np.testing.assert_array_equal(c, np.asarray(_GOOD3, np.float32))
+
+
 def test_validation_refuses_tracers():
     with pytest.raises(TypeError, match="tracer"):
         jax.jit(lambda Q: belief.check_covariance("Q", Q, 2))(jnp.eye(2))

@@ -390,7 +390,7 @@ def _boundary(b: Belief, scenario: Scenario, config: PlannerConfig | None, table
                 f"{jnp.shape(b.mean)} and {jnp.shape(b.cov)}"
             )
     else:
-        belief_lib.make_belief(b.mean, b.cov)
+        belief_lib.check_belief(b.mean, b.cov)
     dtype = jnp.asarray(b.mean).dtype
     if not jnp.issubdtype(dtype, jnp.floating):  # an integer mean: JAX's default float
         dtype = jnp.result_type(float)
